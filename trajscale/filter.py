@@ -1,0 +1,511 @@
+"""Automatic time-law scaler: the discrete-time variable-structure filter.
+
+This module is the paper's Section III (eqs. 17-31) and knows nothing about
+robots. A :class:`VSFilter` is a double integrator ``(x, x_dot)`` driven by a
+bang-zero-bang control law. At every sample it receives the reference ``r_k``,
+the reference velocity ``r_dot_k`` (a forward difference held over the
+period) and the :class:`Bounds` of the period, and returns the acceleration
+``u_k`` applied over the coming period. It tracks ``r`` whenever the bounds
+allow it and recovers any delay in minimum time otherwise.
+
+Units: ``x`` is in path units (for instance [rad] for an angle-parametrised
+path), ``x_dot`` in [path units/s], ``u`` in [path units/s^2], ``dt`` in [s].
+
+Outside the paper's domain
+--------------------------
+The paper proves the law for ``U- < 0 < U+``, finite bounds and
+``vel_min <= r_dot <= vel_max``. The filter never raises for bounds outside
+that domain; it applies the policy below and reports it in
+:attr:`VSFilter.status` (a :class:`FilterStatus` flag set, see there):
+
+* ``r_dot`` outside ``[vel_min, vel_max]`` is saturated into it, as the paper
+  prescribes after (31): tracking is lost and regained when ``r_dot`` is
+  feasible again.
+* ``vel_max < vel_min``: the velocity interval is empty; ``vel_max`` is raised
+  to ``vel_min`` (never moving backward along the path wins).
+* An infinite acceleration bound is replaced, for the control law, by a finite
+  surrogate large enough that the unconstrained two-step deadbeat reply lies
+  inside it: the filter then tracks ``r`` deadbeat, which is the limit of the
+  paper's law for an unbounded acceleration. Infinite velocity bounds need no
+  surrogate.
+* ``U+ <= 0`` or ``U- >= 0`` with ``U- <= U+``: the law is evaluated with the
+  offending side replaced by the mirror of the other one, and its reply is then
+  clipped into ``[U-, U+]``. The acceleration bounds win over the velocity
+  ceiling: if the robot must accelerate (``U- > 0``) the filter does.
+* ``U+ < U-``: the acceleration interval is empty and no reply respects it.
+  The filter brakes with ``u = -max(|U-|, |U+|)``, because slowing down along
+  the path is what enlarges the interval again.
+* Whatever the case, the velocity floor comes last: from ``x_dot >= vel_min``
+  the filter never goes below ``vel_min``.
+
+NaN anywhere, infinite ``r``/``r_dot`` or magnitudes beyond ``1e100`` raise
+:class:`ValueError`: those are bugs in the caller, not bounds.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    "Bounds",
+    "FilterStatus",
+    "FilterTrace",
+    "VSFilter",
+    "filter_reference",
+]
+
+_INF = math.inf
+_ceil = math.ceil
+_floor = math.floor
+_sqrt = math.sqrt
+_MAX_ABS = 1e100  # largest magnitude accepted for r, r_dot and the state
+
+# Status bits, as plain ints for the hot path (FilterStatus mirrors them).
+_RDOT_SATURATED = 1
+_INFINITE_BOUND = 2
+_ACC_NO_BRAKE = 4
+_ACC_NO_ACCEL = 8
+_ACC_EMPTY = 16
+_VEL_EMPTY = 32
+_VEL_OUTSIDE = 64
+_NUMERIC_FALLBACK = 128
+_OUT_OF_DOMAIN = (
+    _INFINITE_BOUND | _ACC_NO_BRAKE | _ACC_NO_ACCEL | _ACC_EMPTY | _VEL_EMPTY
+)
+
+
+class FilterStatus(enum.IntFlag):
+    """What the filter met and did at one step; ``OK`` (0) inside the domain.
+
+    Several flags can be set at once. ``status & FilterStatus.INFEASIBLE``
+    tells whether the acceleration bounds excluded zero or were empty.
+    """
+
+    OK = 0
+    #: ``r_dot`` was outside ``[vel_min, vel_max]`` and was saturated (31).
+    RDOT_SATURATED = _RDOT_SATURATED
+    #: At least one bound was infinite (a surrogate was used, see module doc).
+    INFINITE_BOUND = _INFINITE_BOUND
+    #: ``U- >= 0``: the bounds forbid braking; the reply was clipped to ``U-``.
+    ACC_NO_BRAKE = _ACC_NO_BRAKE
+    #: ``U+ <= 0``: the bounds forbid accelerating; reply clipped to ``U+``.
+    ACC_NO_ACCEL = _ACC_NO_ACCEL
+    #: ``U+ < U-``: empty acceleration interval; the filter braked.
+    ACC_EMPTY = _ACC_EMPTY
+    #: ``vel_max < vel_min``: empty velocity interval; ``vel_min`` was kept.
+    VEL_EMPTY = _VEL_EMPTY
+    #: ``x_dot`` was outside the velocity bounds at the start of the step.
+    VEL_OUTSIDE = _VEL_OUTSIDE
+    #: Overflow in the law (extreme magnitudes); a bang reply was used.
+    NUMERIC_FALLBACK = _NUMERIC_FALLBACK
+    #: Any of the acceleration-infeasibility flags.
+    INFEASIBLE = _ACC_NO_BRAKE | _ACC_NO_ACCEL | _ACC_EMPTY
+
+
+@dataclass(frozen=True, slots=True)
+class Bounds:
+    """Bounds of one period on the path acceleration and velocity.
+
+    Attributes:
+        acc_min: ``U-``, lowest admissible path acceleration
+            [path units/s^2]; ``-inf`` allowed.
+        acc_max: ``U+``, highest admissible path acceleration
+            [path units/s^2]; ``+inf`` allowed.
+        vel_min: ``xdot-``, lowest admissible path velocity [path units/s];
+            0 for a robot that must not move backward along its path.
+        vel_max: ``xdot+``, highest admissible path velocity [path units/s];
+            ``+inf`` allowed.
+    """
+
+    acc_min: float
+    acc_max: float
+    vel_min: float
+    vel_max: float
+    #: Status bits these bounds raise by themselves; -1 if one is NaN.
+    _flags: int = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_flags", _bound_flags(*self.as_tuple()))
+
+    def as_tuple(self) -> tuple[float, float, float, float]:
+        """``(acc_min, acc_max, vel_min, vel_max)``."""
+        return (self.acc_min, self.acc_max, self.vel_min, self.vel_max)
+
+    @property
+    def in_domain(self) -> bool:
+        """Whether the paper's proofs cover these bounds.
+
+        That is: all finite, ``U- < 0 < U+`` and ``vel_min <= vel_max``.
+        """
+        return self._flags == 0
+
+    @classmethod
+    def symmetric(cls, acc: float, vel: float) -> Bounds:
+        """Bounds ``[-acc, acc]`` and ``[-vel, vel]`` (units as the fields)."""
+        return cls(-acc, acc, -vel, vel)
+
+
+def _bound_flags(lo: float, hi: float, vlo: float, vhi: float) -> int:
+    """Status bits of a set of bounds alone (see :class:`FilterStatus`)."""
+    if lo != lo or hi != hi or vlo != vlo or vhi != vhi:
+        return -1
+    flags = 0
+    if _INF in (abs(lo), abs(hi), abs(vlo), abs(vhi)):
+        flags |= _INFINITE_BOUND
+    if vhi < vlo:
+        flags |= _VEL_EMPTY
+    if hi < lo:
+        flags |= _ACC_EMPTY
+    else:
+        if lo >= 0.0:
+            flags |= _ACC_NO_BRAKE
+        if hi <= 0.0:
+            flags |= _ACC_NO_ACCEL
+    return flags
+
+
+def _check_finite(name: str, value: float) -> float:
+    value = float(value)
+    if not -_MAX_ABS <= value <= _MAX_ABS:
+        raise ValueError(
+            f"{name} = {value!r}: expected a finite number within +-{_MAX_ABS:g}"
+        )
+    return value
+
+
+class VSFilter:
+    """The paper's nonlinear variable-structure filter (eqs. 17-31).
+
+    Args:
+        dt: Sampling period ``T`` [s], > 0.
+        x: Initial path position [path units].
+        x_dot: Initial path velocity [path units/s].
+
+    Attributes:
+        x: Path position at the current sample [path units].
+        x_dot: Path velocity at the current sample [path units/s].
+        u: Acceleration applied over the last period [path units/s^2]
+            (0 before the first step).
+
+    Example:
+        >>> f = VSFilter(dt=1e-3)
+        >>> b = Bounds(acc_min=-2.0, acc_max=1.0, vel_min=0.0, vel_max=0.5)
+        >>> u = f.step(r=1.0, r_dot=0.0, bounds=b)
+        >>> u == b.acc_max
+        True
+    """
+
+    __slots__ = ("_dt", "x", "x_dot", "u", "_status")
+
+    def __init__(self, dt: float, x: float = 0.0, x_dot: float = 0.0) -> None:
+        dt = float(dt)
+        if not 0.0 < dt < _INF:
+            raise ValueError(f"dt = {dt!r} s: the sampling period must be > 0")
+        self._dt = dt
+        self.x = _check_finite("x", x)
+        self.x_dot = _check_finite("x_dot", x_dot)
+        self.u = 0.0
+        self._status = 0
+
+    @property
+    def dt(self) -> float:
+        """Sampling period ``T`` [s]."""
+        return self._dt
+
+    @property
+    def status(self) -> FilterStatus:
+        """What the last :meth:`step` met and did; ``OK`` inside the domain."""
+        return FilterStatus(self._status)
+
+    @property
+    def status_code(self) -> int:
+        """:attr:`status` as a plain int, cheaper in a loop."""
+        return self._status
+
+    def reset(self, x: float = 0.0, x_dot: float = 0.0) -> None:
+        """Set the state to ``(x, x_dot)`` [path units, path units/s]."""
+        self.x = _check_finite("x", x)
+        self.x_dot = _check_finite("x_dot", x_dot)
+        self.u = 0.0
+        self._status = 0
+
+    def step(self, r: float, r_dot: float, bounds: Bounds) -> float:
+        """Advance one period.
+
+        Args:
+            r: Reference ``r_k`` at the current sample [path units].
+            r_dot: Reference velocity ``r_dot_k`` [path units/s], the forward
+                difference ``(r_{k+1} - r_k) / dt`` held over the period.
+            bounds: Bounds of this period.
+
+        Returns:
+            ``u_k`` [path units/s^2], the acceleration applied over the coming
+            period. On return :attr:`x` and :attr:`x_dot` hold sample ``k+1``
+            by (17), and :attr:`status` tells whether the bounds were outside
+            the paper's domain.
+
+        Raises:
+            ValueError: ``r`` or ``r_dot`` not finite (or beyond 1e100), or a
+                bound is NaN.
+        """
+        if not (-_MAX_ABS <= r <= _MAX_ABS and -_MAX_ABS <= r_dot <= _MAX_ABS):
+            _check_finite("r", r)
+            _check_finite("r_dot", r_dot)
+        status = bounds._flags
+        lo = bounds.acc_min
+        hi = bounds.acc_max
+        vlo = bounds.vel_min
+        vhi = bounds.vel_max
+        if status:
+            if status < 0:
+                raise ValueError(f"{bounds!r}: a bound is NaN")
+            if status & _VEL_EMPTY:
+                vhi = vlo
+        T = self._dt
+        x = self.x
+        xd = self.x_dot
+
+        # (31): the reference velocity is saturated into the velocity bounds.
+        if r_dot > vhi:
+            rd = vhi
+            status |= _RDOT_SATURATED
+        elif r_dot < vlo:
+            rd = vlo
+            status |= _RDOT_SATURATED
+        else:
+            rd = r_dot
+        if xd < vlo or xd > vhi:
+            status |= _VEL_OUTSIDE
+        y = x - r
+        yd = xd - rd
+
+        if not status & _OUT_OF_DOMAIN:
+            u = _law(T, y, yd, rd, vlo, vhi, lo, hi)
+        elif status & _ACC_EMPTY:
+            u = _brake(lo, hi, y, yd, T)
+        else:
+            am, ap = _law_bounds(lo, hi, y, yd, T)
+            u = _law(T, y, yd, rd, vlo, vhi, am, ap)
+        if u != u:
+            # Overflow at extreme magnitudes: bang toward the reference.
+            status |= _NUMERIC_FALLBACK
+            u = lo if y / T + 0.5 * yd > 0.0 else hi
+            if u == _INF or u == -_INF:
+                u = math.copysign(_surrogate(y, yd, T), u)
+        if status & _OUT_OF_DOMAIN and not status & _ACC_EMPTY:
+            # Inside the domain the reply lies in [U-, U+] already; outside,
+            # where (am, ap) stood in for (lo, hi), it is clipped back.
+            if u < lo:
+                u = lo
+            elif u > hi:
+                u = hi
+            if u == _INF or u == -_INF:
+                u = math.copysign(_surrogate(y, yd, T), u)
+
+        # The velocity floor comes last: never backward along the path.
+        if xd >= vlo:
+            floor = (vlo - xd) / T
+            if u < floor:
+                u = floor
+
+        # State update (17): exact discretisation of the double integrator.
+        xd_next = xd + T * u
+        if xd >= vlo > xd_next:
+            xd_next = vlo
+        self.x = x + T * xd + 0.5 * T * T * u
+        self.x_dot = xd_next
+        self.u = u
+        self._status = status
+        return u
+
+
+def _surrogate(y: float, yd: float, T: float) -> float:
+    """Finite stand-in for an infinite acceleration bound [units/s^2].
+
+    Twice the magnitude the two-step deadbeat reply needs, so the state lies
+    inside the boundary layer and the law replies deadbeat.
+    """
+    s = 2.0 * (abs(y) / (T * T) + 2.0 * abs(yd) / T)
+    return s if s > 0.0 else 1.0
+
+
+def _law_bounds(
+    lo: float, hi: float, y: float, yd: float, T: float
+) -> tuple[float, float]:
+    """Bounds ``am < 0 < ap`` for the law where ``lo <= hi`` leave the domain.
+
+    A side of the wrong sign takes the mirror of the other side, an infinite
+    side the deadbeat surrogate.
+    """
+    am = lo if -_INF < lo < 0.0 else None
+    ap = hi if 0.0 < hi < _INF else None
+    if am is None and ap is None:
+        ap = _surrogate(y, yd, T)
+        am = -ap
+    elif am is None:
+        am = -_surrogate(y, yd, T) if lo == -_INF else -ap
+    elif ap is None:
+        ap = _surrogate(y, yd, T) if hi == _INF else -am
+    return am, ap
+
+
+def _brake(lo: float, hi: float, y: float, yd: float, T: float) -> float:
+    """Braking reply for an empty acceleration interval [units/s^2]."""
+    mag = max(abs(lo), abs(hi))
+    if mag == _INF:
+        mag = _surrogate(y, yd, T)
+    return -mag
+
+
+def _law(
+    T: float,
+    y: float,
+    yd: float,
+    rd: float,
+    vlo: float,
+    vhi: float,
+    am: float,
+    ap: float,
+) -> float:
+    """Control law C, eqs. (18)-(30), for finite ``am < 0 < ap``.
+
+    ``y = x - r`` and ``yd = x_dot - r_dot`` are the tracking errors, ``rd``
+    the saturated reference velocity, all in path units and seconds. The two
+    half-planes of (24) are written out, so each evaluates only the velocity
+    bound of its own side, (20)-(21) on the left and (22)-(23) on the right.
+    """
+    t_am = T * am
+    t_ap = T * ap
+    s = y / T + 0.5 * yd
+    if s > 0.0:
+        # Right half-plane: [alpha beta] = [U+ U-].
+        zdm = (vlo - rd) / t_ap  # (22)
+        if zdm > -_INF:
+            c = _ceil(-zdm)
+            zm = c * (-zdm - 0.5 * (c - 1))  # (23)
+        else:
+            zm = _INF
+        z = s / t_ap  # (25)
+        g = zm if z > zm else z  # (26)
+        if g == _INF:
+            return math.nan  # overflow: the caller falls back to a bang reply
+        m = _floor(0.5 * (1.0 + _sqrt(1.0 + 8.0 * g)))  # (27)
+        half = 0.5 * (m - 1)
+        zt = -g / m - half  # (28)
+        w = yd / t_ap
+        if w <= zt:  # (29)
+            zd = w
+        else:  # (30)
+            zd = -yd / t_am - (half + g / m) * (ap + am) / am
+    else:
+        # Left half-plane: [alpha beta] = [U- U+].
+        zdp = (rd - vhi) / t_am  # (20)
+        if zdp < _INF:
+            c = _ceil(zdp)
+            zp = -c * (zdp - 0.5 * (c - 1))  # (21)
+        else:
+            zp = -_INF
+        z = -s / t_am  # (25)
+        g = zp if z < zp else z  # (26)
+        if g == -_INF:
+            return math.nan
+        m = _floor(0.5 * (1.0 + _sqrt(1.0 - 8.0 * g)))  # (27)
+        half = 0.5 * (m - 1)
+        zt = half - g / m  # (28)
+        w = -yd / t_am
+        if w >= zt:  # (29), as Appendix (37)
+            zd = w
+        else:  # (30), as Appendix (38)
+            zd = yd / t_ap + (half - g / m) * (ap + am) / ap
+    sigma = zd - zt  # (19)
+    if sigma >= 0.0:  # (18)
+        return am * (sigma if sigma < 1.0 else 1.0)
+    if sigma < 0.0:
+        return -ap * (sigma if sigma > -1.0 else -1.0)
+    return math.nan  # NaN from an overflow; the caller falls back
+
+
+@dataclass(frozen=True)
+class FilterTrace:
+    """Output of :func:`filter_reference`, one entry per reference sample.
+
+    Attributes:
+        x: Path position at sample ``k`` [path units], before ``u[k]`` acts.
+        x_dot: Path velocity at sample ``k`` [path units/s].
+        x_ddot: Acceleration ``u_k`` applied over period ``k``
+            [path units/s^2].
+        status: :class:`FilterStatus` bits of each step, as ints.
+    """
+
+    x: np.ndarray
+    x_dot: np.ndarray
+    x_ddot: np.ndarray
+    status: np.ndarray
+
+
+def filter_reference(
+    r: Sequence[float] | np.ndarray,
+    r_dot: Sequence[float] | np.ndarray | None,
+    bounds: Bounds | Sequence[Bounds],
+    dt: float,
+    x: float = 0.0,
+    x_dot: float = 0.0,
+) -> FilterTrace:
+    """Filter a whole sampled reference offline.
+
+    Args:
+        r: Reference samples ``r_k`` [path units], one per period.
+        r_dot: Reference velocity per sample [path units/s]; ``None`` takes the
+            forward difference of ``r`` (the last one held).
+        bounds: One :class:`Bounds` for every sample, or a sequence of them.
+        dt: Sampling period [s].
+        x: Initial path position [path units].
+        x_dot: Initial path velocity [path units/s].
+
+    Returns:
+        A :class:`FilterTrace` of the same length as ``r``.
+    """
+    r_arr = np.asarray(r, dtype=float)
+    n = r_arr.shape[0]
+    if r_dot is None:
+        rd_arr = np.empty(n)
+        if n > 1:
+            rd_arr[:-1] = np.diff(r_arr) / dt
+            rd_arr[-1] = rd_arr[-2]
+        elif n:
+            rd_arr[0] = 0.0
+    else:
+        rd_arr = np.asarray(r_dot, dtype=float)
+        if rd_arr.shape != r_arr.shape:
+            raise ValueError(
+                f"r_dot has shape {rd_arr.shape}, r has {r_arr.shape}: "
+                "give one reference velocity per sample"
+            )
+    if isinstance(bounds, Bounds):
+        seq = None
+    else:
+        seq = list(bounds)
+        if len(seq) != n:
+            raise ValueError(
+                f"{len(seq)} bounds for {n} reference samples: give one per "
+                "sample or a single Bounds"
+            )
+    f = VSFilter(dt, x, x_dot)
+    xs = np.empty(n)
+    xds = np.empty(n)
+    us = np.empty(n)
+    st = np.empty(n, dtype=np.int64)
+    step = f.step
+    rl = r_arr.tolist()
+    rdl = rd_arr.tolist()
+    for k in range(n):
+        xs[k] = f.x
+        xds[k] = f.x_dot
+        us[k] = step(rl[k], rdl[k], bounds if seq is None else seq[k])
+        st[k] = f._status
+    return FilterTrace(x=xs, x_dot=xds, x_ddot=us, status=st)
