@@ -1,0 +1,160 @@
+"""Kinematic bounds estimator (KBE): joint limits to path-parameter bounds.
+
+The paper's eqs. (9)-(15). With the computed-torque law (8) evaluated along
+the path, the joint torques are affine in the path acceleration,
+``tau = b1(x) xddot + b2(x, xdot, q, qdot)`` (9), with
+
+* ``b1 = H(Gamma) Gamma'`` (10), from one CRBA call;
+* ``b2 = H Gamma'' xdot^2 + c(Gamma, Gamma' xdot) + F Gamma' xdot + g(Gamma)
+  + Kp e + Kv edot`` (11), the first three dynamic terms from one RNEA call at
+  ``(Gamma, Gamma' xdot, Gamma'' xdot^2)``, ``e = Gamma - q`` and
+  ``edot = Gamma' xdot - qdot`` from the measured state.
+
+The torque limits then bound ``xddot`` to ``[U-, U+]`` (12)-(13), and the
+joint velocity limits bound ``xdot`` to ``[0, xdot+]`` (14)-(15). A joint with
+``b1_i = 0`` gives no acceleration bound, one with ``Gamma'_i = 0`` no
+velocity bound ("= 0" meaning below ``1e-12`` of the largest component).
+
+The same ``b1``, ``b2`` give the controller's torque (:mod:`trajscale.control`),
+so estimator and controller share one RNEA/CRBA evaluation per period.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from .filter import Bounds
+from .path import Path
+from .robot import Robot
+
+__all__ = ["BoundsEstimator"]
+
+_ZERO = 1e-12  # relative size below which b1_i or Gamma'_i counts as zero
+
+
+class BoundsEstimator:
+    """Per-period path bounds from the robot's dynamics (paper eqs. 9-15).
+
+    Args:
+        robot: The robot, with its torque and velocity limits.
+        path: The joint-space path ``Gamma``.
+        kp: Proportional gains ``Kp`` per joint [N/m or N m/rad].
+        kv: Derivative gains ``Kv`` per joint [N s/m or N m s/rad].
+
+    After :meth:`update`, these attributes hold the terms of the period
+    (arrays of shape ``(n,)``, overwritten at the next call):
+
+    Attributes:
+        q_path: ``Gamma(x)`` [joint units].
+        dq_path: ``Gamma'(x)`` [joint units per path unit].
+        ddq_path: ``Gamma''(x)`` [joint units per path unit^2].
+        b1: ``H(Gamma) Gamma'`` [N or N m per path unit/s^2].
+        b2: ``b2`` of (11) with the feedback terms [N or N m].
+        b2_ff: ``b2`` without the feedback terms: the feed-forward part [N or N m].
+        torque_joint: Index of the joint that sets ``U+`` (-1 if none).
+        velocity_joint: Index of the joint that sets ``xdot+`` (-1 if none).
+    """
+
+    def __init__(self, robot: Robot, path: Path, kp, kv) -> None:
+        self.robot = robot
+        self.path = path
+        n = robot.n
+        self._model = robot.model
+        self._data = robot.new_data()
+        self.kp = _gains(kp, n)
+        self.kv = _gains(kv, n)
+        self._tau_max = robot.torque_limit.astype(float)
+        self._tau_min = -self._tau_max
+        self._vel_max = robot.velocity_limit.astype(float)
+        self._tau_max_l = self._tau_max.tolist()
+        self._vel_max_l = self._vel_max.tolist()
+        self._damping = robot.damping.astype(float)
+        self.q_path = np.zeros(n)
+        self.dq_path = np.zeros(n)
+        self.ddq_path = np.zeros(n)
+        self.b1 = np.zeros(n)
+        self.b2 = np.zeros(n)
+        self.b2_ff = np.zeros(n)
+        self.torque_joint = -1
+        self.velocity_joint = -1
+
+    def update(
+        self, x: float, x_dot: float, q: np.ndarray, q_dot: np.ndarray
+    ) -> Bounds:
+        """Evaluate (9)-(15) at the filter state and the measured robot state.
+
+        Args:
+            x: Path parameter of the current sample [path units].
+            x_dot: Path velocity [path units/s].
+            q: Measured joint positions [m or rad].
+            q_dot: Measured joint velocities [m/s or rad/s].
+
+        Returns:
+            The :class:`~trajscale.Bounds` of the period:
+            ``[U-, U+]`` [path units/s^2] and ``[0, xdot+]`` [path units/s].
+        """
+        g, dg, ddg = self.path.evaluate(x)
+        self.q_path, self.dq_path, self.ddq_path = g, dg, ddg
+        v_path = dg * x_dot
+        model, data = self._model, self._data
+        h = pin.crba(model, data, g)
+        b1 = h @ dg
+        b2_ff = pin.rnea(model, data, g, v_path, ddg * (x_dot * x_dot))
+        b2_ff = b2_ff + self._damping * v_path
+        b2 = b2_ff + self.kp * (g - q) + self.kv * (v_path - q_dot)
+        self.b1, self.b2_ff, self.b2 = b1, b2_ff, b2
+        acc_min, acc_max = self.acceleration_bounds(b1, b2)
+        vel_max = self.velocity_bound(dg)
+        return Bounds(acc_min, acc_max, 0.0, vel_max)
+
+    def acceleration_bounds(self, b1: np.ndarray, b2: np.ndarray) -> tuple[float, float]:
+        """``(U-, U+)`` of (12)-(13) [path units/s^2] from ``b1``, ``b2``.
+
+        Written over Python floats: for the few joints of an arm this is
+        several times cheaper than the equivalent NumPy expressions.
+        """
+        b1l = b1.tolist()
+        b2l = b2.tolist()
+        tiny = _ZERO * max(map(abs, b1l))
+        acc_min, acc_max = -math.inf, math.inf
+        joint = -1
+        for i, (a, b) in enumerate(zip(b1l, b2l, strict=True)):
+            if -tiny <= a <= tiny:
+                continue  # no bound from this joint
+            hi = (self._tau_max_l[i] - b) / a
+            lo = (-self._tau_max_l[i] - b) / a
+            if a < 0.0:
+                hi, lo = lo, hi
+            if hi < acc_max:
+                acc_max, joint = hi, i
+            if lo > acc_min:
+                acc_min = lo
+        self.torque_joint = joint
+        return acc_min, acc_max
+
+    def velocity_bound(self, dq_path: np.ndarray) -> float:
+        """``xdot+`` of (14)-(15) [path units/s] from ``Gamma'``."""
+        dl = dq_path.tolist()
+        tiny = _ZERO * max(map(abs, dl))
+        vel_max = math.inf
+        joint = -1
+        for i, d in enumerate(dl):
+            if -tiny <= d <= tiny:
+                continue
+            rho = self._vel_max_l[i] / (d if d > 0.0 else -d)
+            if rho < vel_max:
+                vel_max, joint = rho, i
+        self.velocity_joint = joint
+        return vel_max
+
+
+def _gains(value, n: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"expected {n} gains, got {value!r}")
+    return arr

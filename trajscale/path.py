@@ -1,0 +1,306 @@
+"""Joint-space paths ``q = Gamma(x)`` with exact derivatives.
+
+A :class:`Path` maps the path parameter ``x`` in ``[0, x_final]`` [path
+units] to joint positions [m or rad], and gives ``Gamma'(x)`` [joint units
+per path unit] and ``Gamma''(x)`` [joint units per path unit^2] exactly.
+Every path extends smoothly a little beyond its ends (the paper's run
+overshoots ``x_final`` slightly); only ``[0, x_final]`` is checked against the
+joint position limits.
+
+New path types are one class here plus a name in :data:`PATH_TYPES`.
+"""
+
+from __future__ import annotations
+
+import abc
+import bisect
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from .exceptions import PathError
+
+__all__ = ["Ellipse", "PATH_TYPES", "Path", "Segment", "Spline"]
+
+
+class Path(abc.ABC):
+    """A joint-space path ``Gamma: [0, x_final] -> R^n``.
+
+    Attributes:
+        x_final: End of the path parameter [path units].
+        n: Number of joints.
+    """
+
+    x_final: float
+    n: int
+
+    @abc.abstractmethod
+    def evaluate(self, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``Gamma(x)``, ``Gamma'(x)``, ``Gamma''(x)`` at one parameter value.
+
+        Args:
+            x: Path parameter [path units].
+
+        Returns:
+            Three arrays of shape ``(n,)``: position [joint units], first and
+            second derivative with respect to ``x``.
+        """
+
+    def sample(self, xs: Sequence[float] | np.ndarray) -> tuple[np.ndarray, ...]:
+        """:meth:`evaluate` at many points; arrays of shape ``(len(xs), n)``."""
+        rows = [self.evaluate(float(x)) for x in np.asarray(xs, dtype=float)]
+        return tuple(np.array([row[i] for row in rows]) for i in range(3))
+
+    def positions(self, xs: Sequence[float] | np.ndarray) -> np.ndarray:
+        """``Gamma(xs)``, shape ``(len(xs), n)`` [joint units]."""
+        return self.sample(xs)[0]
+
+    def check_limits(
+        self,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        joint_names: Sequence[str] | None = None,
+        samples: int = 2001,
+    ) -> None:
+        """Check ``Gamma`` on ``[0, x_final]`` against joint position limits.
+
+        Args:
+            lower: Lower joint limits [joint units]; ``-inf`` for none.
+            upper: Upper joint limits [joint units].
+            joint_names: Names for the message.
+            samples: Number of evenly spaced parameter values checked.
+
+        Raises:
+            PathError: Naming the first joint that leaves its limits, where
+                and by how much.
+        """
+        lower = np.asarray(lower, dtype=float)
+        upper = np.asarray(upper, dtype=float)
+        if lower.shape != (self.n,):
+            raise PathError(
+                f"the path has {self.n} joints but the robot has {lower.size}",
+                key="path",
+                hint="give one value per robot joint in every path vector",
+            )
+        xs = np.linspace(0.0, self.x_final, samples)
+        q = self.positions(xs)
+        over = q - upper
+        under = lower - q
+        worst = np.maximum(over, under)
+        if np.all(worst <= 1e-12):
+            return
+        k, j = np.unravel_index(np.argmax(worst), worst.shape)
+        name = joint_names[j] if joint_names is not None else f"joint {j}"
+        side = "upper" if over[k, j] >= under[k, j] else "lower"
+        limit = upper[j] if side == "upper" else lower[j]
+        raise PathError(
+            f"the path leaves the {side} position limit of {name}: "
+            f"q = {q[k, j]:.6g} at x = {xs[k]:.6g}, limit {limit:.6g}",
+            key="path",
+            hint="move or shrink the path, or set robot.limits.position_"
+            + side,
+        )
+
+
+def _vector(name: str, value, n: int | None = None) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim != 1 or arr.size == 0 or (n is not None and arr.size != n):
+        want = f"a list of {n} numbers" if n else "a list of numbers"
+        raise PathError(f"expected {want}, got {value!r}", key=f"path.{name}")
+    if not np.all(np.isfinite(arr)):
+        raise PathError(f"values must be finite, got {value!r}", key=f"path.{name}")
+    return arr
+
+
+def _x_final(value: float) -> float:
+    x_final = float(value)
+    if not (math.isfinite(x_final) and x_final > 0.0):
+        raise PathError(f"x_final must be > 0, got {value!r}", key="path.x_final")
+    return x_final
+
+
+class Ellipse(Path):
+    """``Gamma(x) = center + axis_a cos(x) + axis_b sin(x)``.
+
+    The paper's Section IV path is ``center = [0.4, 0]``,
+    ``axis_a = [-0.4, 0]``, ``axis_b = [0, 0.8]`` on ``[0, 2 pi]``.
+
+    Args:
+        center: Centre [joint units], one per joint.
+        axis_a: Semi-axis along ``cos(x)`` [joint units].
+        axis_b: Semi-axis along ``sin(x)`` [joint units].
+        x_final: End of the parameter, an angle [rad]; ``2 pi`` closes it.
+    """
+
+    def __init__(self, center, axis_a, axis_b, x_final: float = 2.0 * math.pi):
+        self.center = _vector("center", center)
+        self.n = self.center.size
+        self.axis_a = _vector("axis_a", axis_a, self.n)
+        self.axis_b = _vector("axis_b", axis_b, self.n)
+        self.x_final = _x_final(x_final)
+        # [Gamma; Gamma'; Gamma''] = offset + basis @ [cos x, sin x]: one product.
+        a, b = self.axis_a, self.axis_b
+        self._basis = np.stack([np.r_[a, b, -a], np.r_[b, -a, -b]], axis=1)
+        self._offset = np.r_[self.center, np.zeros(2 * self.n)]
+
+    def evaluate(self, x):
+        out = self._offset + self._basis @ (math.cos(x), math.sin(x))
+        n = self.n
+        return out[:n], out[n : 2 * n], out[2 * n :]
+
+    def sample(self, xs):
+        xs = np.asarray(xs, dtype=float)[:, None]
+        c, s = np.cos(xs), np.sin(xs)
+        a, b = self.axis_a, self.axis_b
+        return self.center + a * c + b * s, b * c - a * s, -(a * c + b * s)
+
+
+class Segment(Path):
+    """The straight joint-space segment from ``start`` to ``end``.
+
+    ``Gamma(x) = start + (end - start) x / x_final``.
+
+    Args:
+        start: Joint positions at ``x = 0`` [joint units].
+        end: Joint positions at ``x = x_final`` [joint units].
+        x_final: End of the parameter [path units].
+    """
+
+    def __init__(self, start, end, x_final: float = 1.0):
+        self.start = _vector("start", start)
+        self.n = self.start.size
+        self.end = _vector("end", end, self.n)
+        self.x_final = _x_final(x_final)
+        self._slope = (self.end - self.start) / self.x_final
+        if not np.any(self._slope):
+            raise PathError("start and end are the same point", key="path.end")
+        self._zero = np.zeros(self.n)
+
+    def evaluate(self, x):
+        return self.start + self._slope * x, self._slope.copy(), self._zero.copy()
+
+    def sample(self, xs):
+        xs = np.asarray(xs, dtype=float)[:, None]
+        m = xs.shape[0]
+        return (
+            self.start + self._slope * xs,
+            np.tile(self._slope, (m, 1)),
+            np.zeros((m, self.n)),
+        )
+
+
+class Spline(Path):
+    """A natural cubic spline through joint-space waypoints (C2, exact).
+
+    Knots are placed by cumulative chord length, scaled to ``[0, x_final]``,
+    so ``x`` runs about evenly along the curve. Natural end conditions
+    (``Gamma'' = 0``) keep ``Gamma'`` nonzero at the ends. Beyond the ends
+    the end cubics are continued.
+
+    Args:
+        waypoints: At least two points, each with one value per joint
+            [joint units]; consecutive points must differ.
+        x_final: End of the parameter [path units].
+        knots: Optional explicit knot parameters, increasing, from 0 to
+            ``x_final``, one per waypoint.
+    """
+
+    def __init__(self, waypoints, x_final: float = 1.0, knots=None):
+        pts = np.asarray(waypoints, dtype=float)
+        if pts.ndim != 2 or pts.shape[0] < 2:
+            raise PathError(
+                f"waypoints must be a list of at least 2 joint vectors, got {waypoints!r}",
+                key="path.waypoints",
+            )
+        if not np.all(np.isfinite(pts)):
+            raise PathError("waypoints must be finite", key="path.waypoints")
+        self.n = pts.shape[1]
+        self.x_final = _x_final(x_final)
+        if knots is None:
+            chord = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+            if np.any(chord == 0.0):
+                k = int(np.flatnonzero(chord == 0.0)[0])
+                raise PathError(
+                    f"waypoints {k} and {k + 1} are the same point",
+                    key="path.waypoints",
+                )
+            s = np.r_[0.0, np.cumsum(chord)]
+            knots = s / s[-1] * self.x_final
+        else:
+            knots = np.asarray(knots, dtype=float)
+            if (
+                knots.shape != (pts.shape[0],)
+                or np.any(np.diff(knots) <= 0)
+                or abs(knots[0]) > 1e-12
+                or abs(knots[-1] - self.x_final) > 1e-9 * self.x_final
+            ):
+                raise PathError(
+                    "knots must increase from 0 to x_final, one per waypoint",
+                    key="path.knots",
+                )
+        self.waypoints = pts
+        self.knots = knots
+        self._coef = _natural_cubic(knots, pts)  # (segments, 4, n)
+        self._breaks = knots.tolist()
+
+    def _segment(self, x: float) -> int:
+        i = bisect.bisect_right(self._breaks, x) - 1
+        return min(max(i, 0), len(self._breaks) - 2)
+
+    def evaluate(self, x):
+        i = self._segment(x)
+        t = x - self._breaks[i]
+        c0, c1, c2, c3 = self._coef[i]
+        return (
+            c0 + t * (c1 + t * (c2 + t * c3)),
+            c1 + t * (2.0 * c2 + 3.0 * t * c3),
+            2.0 * c2 + 6.0 * t * c3,
+        )
+
+    def sample(self, xs):
+        xs = np.asarray(xs, dtype=float)
+        idx = np.clip(
+            np.searchsorted(self.knots, xs, side="right") - 1, 0, len(self.knots) - 2
+        )
+        t = (xs - self.knots[idx])[:, None]
+        c = self._coef[idx]
+        c0, c1, c2, c3 = c[:, 0], c[:, 1], c[:, 2], c[:, 3]
+        return (
+            c0 + t * (c1 + t * (c2 + t * c3)),
+            c1 + t * (2.0 * c2 + 3.0 * t * c3),
+            2.0 * c2 + 6.0 * t * c3,
+        )
+
+
+def _natural_cubic(knots: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Per-segment power coefficients of the natural cubic spline.
+
+    Returns an array ``(m - 1, 4, n)``: on segment ``i``,
+    ``S(x) = c0 + c1 t + c2 t^2 + c3 t^3`` with ``t = x - knots[i]``.
+    """
+    m = knots.size
+    h = np.diff(knots)
+    slopes = np.diff(pts, axis=0) / h[:, None]
+    second = np.zeros_like(pts)  # S'' at the knots; 0 at both ends (natural)
+    if m > 2:
+        a = np.zeros((m - 2, m - 2))
+        idx = np.arange(m - 2)
+        a[idx, idx] = 2.0 * (h[:-1] + h[1:])
+        a[idx[1:], idx[:-1]] = h[1:-1]
+        a[idx[:-1], idx[1:]] = h[1:-1]
+        rhs = 6.0 * (slopes[1:] - slopes[:-1])
+        second[1:-1] = np.linalg.solve(a, rhs)
+    c0 = pts[:-1]
+    c2 = second[:-1] / 2.0
+    c3 = (second[1:] - second[:-1]) / (6.0 * h[:, None])
+    c1 = slopes - h[:, None] * (2.0 * second[:-1] + second[1:]) / 6.0
+    return np.stack([c0, c1, c2, c3], axis=1)
+
+
+#: YAML ``path.type`` names and the classes they build.
+PATH_TYPES: dict[str, type[Path]] = {
+    "ellipse": Ellipse,
+    "segment": Segment,
+    "spline": Spline,
+}

@@ -1,0 +1,403 @@
+"""Robots: a Pinocchio model and the limits a scaling run needs.
+
+A :class:`Robot` owns the Pinocchio model of a fixed-base manipulator with
+one-degree-of-freedom joints (revolute or prismatic), together with its joint
+torque limits [N or N m], velocity limits [m/s or rad/s], position limits
+[m or rad] and viscous friction [N s/m or N m s/rad], read from the URDF
+(``effort``, ``velocity``, ``lower``/``upper``, ``<dynamics damping>``) and
+overridable from YAML. Consumers make their own ``pinocchio.Data`` with
+:meth:`Robot.new_data`.
+
+:func:`load_robot` takes a URDF file, the name of a URDF in the project's
+``robots/`` folder, or an example-robot-data name (``panda``, ``ur5``, ...).
+"""
+
+from __future__ import annotations
+
+import difflib
+import functools
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import yaml
+
+from ._resources import robots_dir
+from .exceptions import RobotModelError
+
+__all__ = ["Robot", "available_robots", "load_robot"]
+
+#: Limits a run can override, with the URDF attribute each replaces.
+LIMIT_KEYS = {
+    "torque_limit": "effort",
+    "velocity_limit": "velocity",
+    "position_lower": "lower",
+    "position_upper": "upper",
+    "damping": "dynamics damping",
+}
+
+
+@dataclass(eq=False)
+class Robot:
+    """A fixed-base manipulator model with its limits.
+
+    Attributes:
+        model: Pinocchio model; ``nq == nv == n``, one DoF per joint.
+        name: Short name (file stem or example-robot-data name).
+        source: Where the model came from (a path or ``example-robot-data:NAME``).
+        urdf_path: The URDF file, for replays and validation.
+        package_dirs: Folders that resolve ``package://`` mesh URIs.
+        torque_limit: ``tau_max`` per joint [N or N m]; ``|tau_i| <= tau_max_i``.
+        velocity_limit: ``qdot_max`` per joint [m/s or rad/s].
+        position_lower: Lower joint limits [m or rad]; ``-inf`` if none.
+        position_upper: Upper joint limits [m or rad]; ``+inf`` if none.
+        damping: Viscous friction coefficients [N s/m or N m s/rad].
+        joint_names: Names of the ``n`` joints, in model order.
+        locked_joints: Joints of the URDF held fixed, with their positions.
+    """
+
+    model: pin.Model
+    name: str
+    source: str
+    urdf_path: Path | None
+    package_dirs: list[str]
+    torque_limit: np.ndarray
+    velocity_limit: np.ndarray
+    position_lower: np.ndarray
+    position_upper: np.ndarray
+    damping: np.ndarray
+    joint_names: list[str]
+    locked_joints: dict[str, float] = field(default_factory=dict)
+    default_frame: str | None = None
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.model.nv
+
+    def new_data(self) -> pin.Data:
+        """A fresh ``pinocchio.Data`` for this model."""
+        return self.model.createData()
+
+    def frame_id(self, frame: str | None = None) -> int:
+        """Index of a frame of the model (default: the robot's tool frame).
+
+        Raises:
+            RobotModelError: No such frame, with the closest names.
+        """
+        frame = frame or self.default_frame
+        if frame is None:
+            raise RobotModelError(
+                f"robot '{self.name}' has no default end-effector frame",
+                hint="set robot.end_effector in the config to one of "
+                + ", ".join(self.frame_names()[-5:]),
+            )
+        if not self.model.existFrame(frame):
+            close = difflib.get_close_matches(frame, self.frame_names(), n=3)
+            raise RobotModelError(
+                f"robot '{self.name}' has no frame '{frame}'",
+                hint=(f"did you mean {', '.join(close)}?" if close else None)
+                or "frames: " + ", ".join(self.frame_names()),
+            )
+        return self.model.getFrameId(frame)
+
+    def frame_names(self) -> list[str]:
+        """Names of the model's frames."""
+        return [f.name for f in self.model.frames]
+
+    def clipped_torque(self, tau: np.ndarray) -> np.ndarray:
+        """``tau`` saturated to the torque limits [N or N m]."""
+        return np.clip(tau, -self.torque_limit, self.torque_limit)
+
+
+# --------------------------------------------------------------------------
+# The registry of example-robot-data arms (data, in robots/).
+
+
+@functools.cache
+def _erd_registry() -> dict[str, dict]:
+    path = robots_dir() / "example_robot_data.yaml"
+    with open(path) as fh:
+        return yaml.safe_load(fh) or {}
+
+
+def available_robots() -> dict[str, str]:
+    """Robots loadable by name: ``{name: description}``.
+
+    The URDF files of ``robots/`` and the example-robot-data arms of its
+    registry. Other fixed-base example-robot-data names load too.
+    """
+    out = {p.stem: f"built-in URDF {p.name}" for p in sorted(robots_dir().glob("*.urdf"))}
+    for name, entry in _erd_registry().items():
+        out[name] = f"example-robot-data: {entry.get('description', name)}"
+    return out
+
+
+def _erd_loader(name: str):
+    try:
+        from example_robot_data import robots_loader
+    except ImportError as exc:  # pragma: no cover - a runtime dependency
+        raise RobotModelError(
+            f"robot '{name}' needs example-robot-data, which is not installed",
+            hint="pip install example-robot-data-loaders",
+        ) from exc
+    return robots_loader.ROBOTS.get(name), robots_loader
+
+
+def _erd_urdf(name: str) -> tuple[Path, list[str]] | None:
+    """URDF path and package dirs of an example-robot-data robot, if any."""
+    loader, robots_loader = _erd_loader(name)
+    if loader is None:
+        return None
+    if not loader.urdf_filename or loader.free_flyer:
+        raise RobotModelError(
+            f"example-robot-data robot '{name}' is not a fixed-base URDF arm",
+            hint="trajscale scales paths of fixed-base manipulators",
+        )
+    rel = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
+    model_path = loader.model_path or robots_loader.getModelPath(rel)
+    return Path(model_path, rel), [os.path.normpath(os.path.join(model_path, "../.."))]
+
+
+def _unknown_robot(spec: str) -> RobotModelError:
+    names = list(available_robots())
+    try:
+        _, robots_loader = _erd_loader(spec)
+        names += list(robots_loader.ROBOTS)
+    except RobotModelError:
+        pass
+    close = difflib.get_close_matches(spec, list(dict.fromkeys(names)), n=3)
+    return RobotModelError(
+        f"unknown robot '{spec}': not a file, not a URDF in robots/, "
+        "not an example-robot-data name",
+        key="robot.urdf",
+        hint=(f"did you mean {', '.join(close)}?" if close else "")
+        + " built-in: "
+        + ", ".join(available_robots()),
+    )
+
+
+# --------------------------------------------------------------------------
+# Loading
+
+
+def load_robot(
+    spec: str | os.PathLike,
+    *,
+    limits: Mapping[str, float | Sequence[float]] | None = None,
+    locked_joints: Mapping[str, float] | None = None,
+    end_effector: str | None = None,
+    base_dir: str | os.PathLike | None = None,
+) -> Robot:
+    """Load a robot from a URDF file, a name in ``robots/`` or example-robot-data.
+
+    Args:
+        spec: A URDF path (relative paths resolve against ``base_dir``), the
+            stem of a URDF in ``robots/`` (``"prismatic_xy"``), or an
+            example-robot-data name (``"panda"``).
+        limits: Overrides of :data:`LIMIT_KEYS` (``torque_limit``,
+            ``velocity_limit``, ``position_lower``, ``position_upper``,
+            ``damping``): a number for every joint, or one per joint.
+        locked_joints: Joints to hold fixed, ``{name: position}`` [m or rad];
+            merged over the registry's defaults (Panda fingers, for one).
+        end_effector: Default frame for Cartesian paths and replays.
+        base_dir: Folder that relative URDF paths are relative to.
+
+    Returns:
+        The :class:`Robot`.
+
+    Raises:
+        RobotModelError: Missing file, unknown name, malformed URDF, joints
+            that are not 1-DoF, or a limit missing or of the wrong sign.
+    """
+    spec_str = os.fspath(spec)
+    registry_entry: dict = {}
+    candidate = Path(spec_str).expanduser()
+    if base_dir is not None and not candidate.is_absolute():
+        candidate = Path(base_dir) / candidate
+    looks_like_file = spec_str.endswith((".urdf", ".xml")) or os.sep in spec_str
+    if candidate.is_file():
+        urdf_path, package_dirs, name = candidate, [str(candidate.parent)], candidate.stem
+        source = str(candidate)
+    elif looks_like_file:
+        raise RobotModelError(
+            f"URDF file '{spec_str}' does not exist",
+            key="robot.urdf",
+            hint=f"looked for {candidate.resolve()}",
+        )
+    elif (robots_dir() / f"{spec_str}.urdf").is_file():
+        urdf_path = robots_dir() / f"{spec_str}.urdf"
+        package_dirs, name, source = [str(robots_dir())], spec_str, str(urdf_path)
+    else:
+        found = _erd_urdf(spec_str)
+        if found is None:
+            raise _unknown_robot(spec_str)
+        urdf_path, package_dirs = found
+        name, source = spec_str, f"example-robot-data:{spec_str}"
+        registry_entry = _erd_registry().get(spec_str, {}) or {}
+
+    _validate_urdf(urdf_path)
+    try:
+        full = pin.buildModelFromUrdf(str(urdf_path))
+    except (ValueError, RuntimeError) as exc:
+        raise RobotModelError(
+            f"Pinocchio cannot build a model from {urdf_path}: {exc}",
+            key="robot.urdf",
+        ) from exc
+
+    locks = dict(registry_entry.get("locked_joints") or {})
+    locks.update(locked_joints or {})
+    model = _lock(full, locks, name)
+    _check_joints(model, name)
+
+    overrides = dict(registry_entry.get("limits") or {})
+    overrides.update(limits or {})
+    n = model.nv
+    values = {
+        "torque_limit": model.effortLimit.copy(),
+        "velocity_limit": model.velocityLimit.copy(),
+        "position_lower": model.lowerPositionLimit.copy(),
+        "position_upper": model.upperPositionLimit.copy(),
+        "damping": model.damping.copy(),
+    }
+    for key, value in overrides.items():
+        if key not in values:
+            close = difflib.get_close_matches(key, list(values), n=1)
+            raise RobotModelError(
+                f"unknown limit '{key}'",
+                key=f"robot.limits.{key}",
+                hint=f"did you mean '{close[0]}'?" if close else "limits: " + ", ".join(values),
+            )
+        values[key] = _per_joint(value, n, f"robot.limits.{key}")
+    joint_names = [model.names[i] for i in range(1, model.njoints)]
+    _check_limits(values, joint_names, name, overrides)
+    # No position limits in the URDF reads as lower == upper == 0.
+    free = (values["position_lower"] == 0.0) & (values["position_upper"] == 0.0)
+    values["position_lower"][free] = -np.inf
+    values["position_upper"][free] = np.inf
+    # Keep the model consistent with the limits the run uses.
+    model.effortLimit = values["torque_limit"]
+    model.velocityLimit = values["velocity_limit"]
+    model.damping = values["damping"]
+
+    robot = Robot(
+        model=model,
+        name=name,
+        source=source,
+        urdf_path=urdf_path,
+        package_dirs=package_dirs,
+        joint_names=joint_names,
+        locked_joints=locks,
+        # Default tool frame: the registry's, else the model's last frame.
+        default_frame=end_effector
+        or registry_entry.get("end_effector")
+        or model.frames[len(model.frames) - 1].name,
+        **values,
+    )
+    if end_effector is not None:
+        robot.frame_id(end_effector)  # fails early with the frame names
+    return robot
+
+
+def _validate_urdf(path: Path) -> None:
+    import yourdfpy
+
+    try:
+        urdf = yourdfpy.URDF.load(
+            str(path),
+            build_scene_graph=False,
+            load_meshes=False,
+            build_collision_scene_graph=False,
+            load_collision_meshes=False,
+        )
+    except Exception as exc:  # lxml and yourdfpy raise many kinds
+        raise RobotModelError(
+            f"{path} is not a readable URDF: {exc}",
+            key="robot.urdf",
+            hint="check the XML against the URDF specification",
+        ) from exc
+    if not urdf.validate():
+        problems = "; ".join(str(e) for e in urdf._errors) or "unknown problem"
+        raise RobotModelError(
+            f"{path} is not a valid URDF: {problems}", key="robot.urdf"
+        )
+
+
+def _lock(model: pin.Model, locks: Mapping[str, float], name: str) -> pin.Model:
+    if not locks:
+        return model
+    q_ref = pin.neutral(model)
+    ids = []
+    for joint, value in locks.items():
+        if not model.existJointName(joint):
+            raise RobotModelError(
+                f"robot '{name}' has no joint '{joint}' to lock",
+                key="robot.locked_joints",
+                hint="joints: " + ", ".join(model.names[1:]),
+            )
+        jid = model.getJointId(joint)
+        ids.append(jid)
+        if model.joints[jid].nq == 1:
+            q_ref[model.joints[jid].idx_q] = float(value)
+    return pin.buildReducedModel(model, ids, q_ref)
+
+
+def _check_joints(model: pin.Model, name: str) -> None:
+    bad = [
+        model.names[i]
+        for i in range(1, model.njoints)
+        if model.joints[i].nq != 1 or model.joints[i].nv != 1
+    ]
+    if bad or model.nq != model.nv:
+        raise RobotModelError(
+            f"robot '{name}' has joints that are not 1-DoF revolute or prismatic: "
+            + ", ".join(bad),
+            key="robot.locked_joints",
+            hint="lock them (robot.locked_joints) or use a fixed-base model",
+        )
+    if model.nv == 0:
+        raise RobotModelError(f"robot '{name}' has no moving joint", key="robot")
+
+
+def _per_joint(value, n: int, key: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float) if not isinstance(value, str) else None
+    if arr is None or arr.ndim > 1 or (arr.ndim == 1 and arr.size != n):
+        raise RobotModelError(
+            f"expected a number or a list of {n} numbers, got {value!r}", key=key
+        )
+    return np.full(n, float(arr)) if arr.ndim == 0 else arr.copy()
+
+
+def _check_limits(values, joint_names, name, overrides) -> None:
+    for key, positive in (("torque_limit", True), ("velocity_limit", True)):
+        arr = values[key]
+        bad = [
+            f"{j} ({v:g})"
+            for j, v in zip(joint_names, arr, strict=True)
+            if not (np.isfinite(v) and v > 0.0)
+        ]
+        if bad and positive:
+            given = "given" if key in overrides else f"read from the URDF '{LIMIT_KEYS[key]}'"
+            raise RobotModelError(
+                f"robot '{name}' has no usable {key.replace('_', ' ')} for "
+                + ", ".join(bad)
+                + f" ({given}); the scaling needs finite limits > 0",
+                key=f"robot.limits.{key}",
+                hint=f"set robot.limits.{key} to a number or one per joint",
+            )
+    damping = values["damping"]
+    if not np.all(np.isfinite(damping) & (damping >= 0.0)):
+        raise RobotModelError(
+            f"damping must be finite and >= 0, got {damping.tolist()}",
+            key="robot.limits.damping",
+        )
+    lo, hi = values["position_lower"], values["position_upper"]
+    if np.any(np.isnan(lo) | np.isnan(hi)) or np.any(lo > hi):
+        raise RobotModelError(
+            f"position limits must satisfy lower <= upper, got lower {lo.tolist()} "
+            f"and upper {hi.tolist()}",
+            key="robot.limits.position_lower",
+        )

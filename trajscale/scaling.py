@@ -1,0 +1,438 @@
+"""The control scheme of the paper's Fig. 1, online and in simulation.
+
+:class:`OnlineScaler` is what a robot runs: one :meth:`~OnlineScaler.update`
+per control period takes the measured joint state and returns the desired
+``q_d``, ``qdot_d``, ``qddot_d``, the feed-forward torque and the saturated
+computed torque. Inside, the kinematic bounds estimator turns the joint
+limits into path bounds, the ATLS filter scales the reference time-law
+within them, and the computed-torque law (9) is evaluated from the same
+terms. :func:`simulate` closes the loop around a simulated :class:`Plant`
+with that very object, and :func:`scale_trajectory` does it from a config.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .bounds import BoundsEstimator
+from .control import path_torque
+from .filter import Bounds, FilterStatus, VSFilter
+from .path import Path
+from .plant import MeasurementNoise, Plant
+from .robot import Robot
+from .timelaw import TimeLaw
+
+__all__ = [
+    "Command",
+    "OnlineScaler",
+    "ScalingResult",
+    "scale_trajectory",
+    "simulate",
+]
+
+#: |x - r| [path units] above which tracking of r counts as lost.
+TRACKING_TOLERANCE = 1e-6
+
+
+@dataclass
+class Command:
+    """What :meth:`OnlineScaler.update` returns for one control period.
+
+    Attributes:
+        q_d: Desired joint positions ``Gamma(x_k)`` [m or rad].
+        q_dot_d: Desired joint velocities ``Gamma'(x_k) xdot_k`` [m/s or rad/s].
+        tau_cmd: Computed torque (8) before saturation [N or N m].
+        tau: ``tau_cmd`` saturated to the torque limits [N or N m].
+        x: Path parameter at this sample [path units].
+        x_dot: Path velocity [path units/s].
+        x_ddot: Path acceleration over the coming period [path units/s^2].
+        r: Reference ``r(t_k)`` [path units].
+        bounds: The estimator's bounds for this period.
+        filter_status: :class:`~trajscale.FilterStatus` bits of the step.
+        dq_path: ``Gamma'(x_k)`` [joint units per path unit].
+        ddq_path: ``Gamma''(x_k)`` [joint units per path unit^2].
+        b1: ``H(Gamma) Gamma'`` of the period [N or N m per path unit/s^2].
+        b2_ff: Feed-forward part of ``b2`` [N or N m].
+    """
+
+    q_d: np.ndarray
+    q_dot_d: np.ndarray
+    tau_cmd: np.ndarray
+    tau: np.ndarray
+    x: float
+    x_dot: float
+    x_ddot: float
+    r: float
+    bounds: Bounds
+    filter_status: int
+    dq_path: np.ndarray
+    ddq_path: np.ndarray
+    b1: np.ndarray
+    b2_ff: np.ndarray
+
+    @property
+    def q_ddot_d(self) -> np.ndarray:
+        """Desired joint accelerations ``Gamma'' xdot^2 + Gamma' xddot``
+        [m/s^2 or rad/s^2]."""
+        return self.ddq_path * (self.x_dot * self.x_dot) + self.dq_path * self.x_ddot
+
+    @property
+    def tau_ff(self) -> np.ndarray:
+        """Feed-forward torque: (8) without the feedback terms [N or N m]."""
+        return self.b1 * self.x_ddot + self.b2_ff
+
+
+class OnlineScaler:
+    """Trajectory scaling for a real control loop, one call per period.
+
+    Args:
+        robot: The robot model and its limits.
+        path: The joint-space path ``Gamma``.
+        time_law: The reference ``r(t)``.
+        kp: Proportional gains per joint [N/m or N m/rad].
+        kv: Derivative gains per joint [N s/m or N m s/rad].
+        period: Control period ``T`` [s].
+        use_filter: Scale the time-law (``False``: follow ``r(t)`` as given,
+            the paper's comparison run).
+
+    Example:
+        >>> scaler = OnlineScaler(robot, path, time_law, kp, kv, 1e-3)
+        >>> while running:
+        ...     q, qdot = read_sensors()
+        ...     cmd = scaler.update(q, qdot)
+        ...     send_torque(cmd.tau)
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        path: Path,
+        time_law: TimeLaw,
+        kp,
+        kv,
+        period: float,
+        *,
+        use_filter: bool = True,
+    ) -> None:
+        if not (period > 0.0 and math.isfinite(period)):
+            raise ValueError(f"period = {period!r} s must be > 0")
+        self.robot = robot
+        self.path = path
+        self.time_law = time_law
+        self.period = float(period)
+        self.use_filter = use_filter
+        self.estimator = BoundsEstimator(robot, path, kp, kv)
+        self.filter = VSFilter(self.period)
+        self._tau_max = robot.torque_limit
+        self._tau_min = -robot.torque_limit
+        self.k = 0
+
+    @property
+    def t(self) -> float:
+        """Time of the next sample [s]."""
+        return self.k * self.period
+
+    def update(self, q: np.ndarray, q_dot: np.ndarray) -> Command:
+        """Run one control period at the measured state.
+
+        Args:
+            q: Measured joint positions [m or rad].
+            q_dot: Measured joint velocities [m/s or rad/s].
+
+        Returns:
+            The :class:`Command` of the period; the filter is advanced to
+            the next sample.
+        """
+        T = self.period
+        t = self.k * T
+        law = self.time_law
+        kbe = self.estimator
+        f = self.filter
+        if self.use_filter:
+            r = law.r(t)
+            r_dot = (law.r(t + T) - r) / T  # forward difference, held (paper)
+            x, x_dot = f.x, f.x_dot
+            bounds = kbe.update(x, x_dot, q, q_dot)
+            u = f.step(r, r_dot, bounds)
+            status = f.status_code
+        else:
+            r, x_dot, u = law.evaluate(t)
+            x = r
+            bounds = kbe.update(x, x_dot, q, q_dot)
+            status = 0
+        tau_cmd = path_torque(kbe.b1, kbe.b2, u)
+        tau = np.minimum(np.maximum(tau_cmd, self._tau_min), self._tau_max)
+        dg = kbe.dq_path
+        self.k += 1
+        return Command(
+            q_d=kbe.q_path,
+            q_dot_d=dg * x_dot,
+            tau_cmd=tau_cmd,
+            tau=tau,
+            x=x,
+            x_dot=x_dot,
+            x_ddot=u,
+            r=r,
+            bounds=bounds,
+            filter_status=status,
+            dq_path=dg,
+            ddq_path=kbe.ddq_path,
+            b1=kbe.b1,
+            b2_ff=kbe.b2_ff,
+        )
+
+
+@dataclass
+class ScalingResult:
+    """Time series and metrics of one closed-loop run.
+
+    Arrays have one row per control instant ``t_k = k T``, ``k = 0..N-1``,
+    holding the state measured at ``t_k`` and the command applied over
+    ``[t_k, t_k + T)``.
+
+    Attributes:
+        t: Control instants [s].
+        r: Reference ``r(t_k)`` [path units].
+        x: Path parameter [path units].
+        x_dot: Path velocity [path units/s].
+        x_ddot: Path acceleration applied [path units/s^2].
+        acc_min: ``U-`` [path units/s^2].
+        acc_max: ``U+`` [path units/s^2].
+        vel_max: ``xdot+`` [path units/s].
+        q: True joint positions [m or rad], shape ``(N, n)``.
+        q_dot: True joint velocities [m/s or rad/s].
+        q_d: Desired joint positions ``Gamma(x_k)`` [m or rad].
+        q_dot_d: Desired joint velocities [m/s or rad/s].
+        tau_cmd: Computed torque before saturation [N or N m].
+        tau: Applied (saturated) torque [N or N m].
+        status: :class:`~trajscale.FilterStatus` bits per step.
+        metrics: Summary figures, see :func:`compute_metrics`.
+        robot: The robot simulated.
+        path: The path followed.
+        use_filter: Whether the time-law was scaled.
+        wall_time: Wall-clock time of the loop [s].
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    x: np.ndarray
+    x_dot: np.ndarray
+    x_ddot: np.ndarray
+    acc_min: np.ndarray
+    acc_max: np.ndarray
+    vel_max: np.ndarray
+    q: np.ndarray
+    q_dot: np.ndarray
+    q_d: np.ndarray
+    q_dot_d: np.ndarray
+    tau_cmd: np.ndarray
+    tau: np.ndarray
+    status: np.ndarray
+    robot: Robot
+    path: Path
+    use_filter: bool
+    wall_time: float
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The time series by name, for ``numpy.savez`` or a CSV."""
+        names = (
+            "t r x x_dot x_ddot acc_min acc_max vel_max q q_dot q_d q_dot_d "
+            "tau_cmd tau status"
+        ).split()
+        return {name: getattr(self, name) for name in names}
+
+
+def simulate(
+    robot: Robot,
+    path: Path,
+    time_law: TimeLaw,
+    *,
+    kp,
+    kv,
+    period: float = 1e-3,
+    duration: float | None = None,
+    max_step: float = 1e-4,
+    noise: MeasurementNoise | None = None,
+    use_filter: bool = True,
+    velocity_saturation: bool = True,
+    progress: Callable[[float], None] | None = None,
+) -> ScalingResult:
+    """Close the loop of Fig. 1 around a simulated robot.
+
+    Starts at rest on the path (``q = Gamma(0)``, ``x = xdot = 0``).
+
+    Args:
+        robot: The robot.
+        path: The joint-space path.
+        time_law: The reference ``r(t)``.
+        kp: Proportional gains [N/m or N m/rad].
+        kv: Derivative gains [N s/m or N m s/rad].
+        period: Control and filter period [s].
+        duration: Simulated time [s]; default: the time-law's duration + 2 s.
+        max_step: Largest Runge-Kutta step of the plant [s].
+        noise: Measurement noise, or ``None``.
+        use_filter: Scale the time-law (``False``: the unscaled comparison).
+        velocity_saturation: Saturate joint velocities in the plant.
+        progress: Called with the fraction done, about every 1 %.
+
+    Returns:
+        The :class:`ScalingResult`.
+    """
+    if duration is None:
+        duration = time_law.duration + 2.0
+    n_steps = int(round(duration / period))
+    scaler = OnlineScaler(
+        robot, path, time_law, kp, kv, period, use_filter=use_filter
+    )
+    q0 = path.evaluate(0.0)[0]
+    plant = Plant(
+        robot,
+        q0,
+        max_step=max_step,
+        noise=noise,
+        velocity_saturation=velocity_saturation,
+    )
+    n = robot.n
+    scalars = np.empty((n_steps, 9))
+    vectors = np.empty((6, n_steps, n))
+    every = max(1, n_steps // 100)
+    start = time.perf_counter()
+    for k in range(n_steps):
+        q_meas, q_dot_meas = plant.measure()
+        cmd = scaler.update(q_meas, q_dot_meas)
+        b = cmd.bounds
+        scalars[k] = (
+            k * period,
+            cmd.r,
+            cmd.x,
+            cmd.x_dot,
+            cmd.x_ddot,
+            b.acc_min,
+            b.acc_max,
+            b.vel_max,
+            cmd.filter_status,
+        )
+        vectors[0, k] = plant.q
+        vectors[1, k] = plant.q_dot
+        vectors[2, k] = cmd.q_d
+        vectors[3, k] = cmd.q_dot_d
+        vectors[4, k] = cmd.tau_cmd
+        vectors[5, k] = cmd.tau
+        plant.advance(cmd.tau, period)
+        if progress is not None and k % every == 0:
+            progress(k / n_steps)
+    wall = time.perf_counter() - start
+    if progress is not None:
+        progress(1.0)
+    s = scalars.T
+    result = ScalingResult(
+        t=s[0].copy(),
+        r=s[1].copy(),
+        x=s[2].copy(),
+        x_dot=s[3].copy(),
+        x_ddot=s[4].copy(),
+        acc_min=s[5].copy(),
+        acc_max=s[6].copy(),
+        vel_max=s[7].copy(),
+        status=s[8].astype(np.int64),
+        q=vectors[0],
+        q_dot=vectors[1],
+        q_d=vectors[2],
+        q_dot_d=vectors[3],
+        tau_cmd=vectors[4],
+        tau=vectors[5],
+        robot=robot,
+        path=path,
+        use_filter=use_filter,
+        wall_time=wall,
+    )
+    result.metrics = compute_metrics(result, x_end=scaler.filter.x if use_filter else None)
+    return result
+
+
+def compute_metrics(res: ScalingResult, x_end: float | None = None) -> dict[str, Any]:
+    """Summary figures of a run.
+
+    Keys: ``e_max`` [m or rad], the largest ``||Gamma(x_k) - q(t_k)||``;
+    ``t_end`` [s]; ``x_final`` [path units]; ``torque_excess`` [N or N m],
+    the largest ``|tau_cmd_i| - tau_max_i`` (0 if never exceeded);
+    ``torque_usage``, the largest ``|tau_cmd_i| / tau_max_i``;
+    ``velocity_excess`` [m/s or rad/s], the largest ``|qdot_d_i| - qdot_max_i``
+    (0 if never); ``saturated_steps``; ``infeasible_steps`` (filter status
+    INFEASIBLE); ``tracking_lost_at`` / ``tracking_regained_at`` [s], the
+    instants ``|x - r|`` crosses :data:`TRACKING_TOLERANCE`;
+    ``t_arrival`` [s], the first instant ``x`` reaches the path end (None if
+    never); ``us_per_period``, wall time per control period [us].
+    """
+    robot = res.robot
+    tau_max = robot.torque_limit
+    err = np.linalg.norm(res.q_d - res.q, axis=1)
+    excess_tau = np.abs(res.tau_cmd) - tau_max
+    excess_vel = np.abs(res.q_dot_d) - robot.velocity_limit
+    lost = np.abs(res.x - res.r) > TRACKING_TOLERANCE
+    change = np.flatnonzero(np.diff(lost.astype(np.int8)))
+    lost_at = [float(res.t[i + 1]) for i in change if lost[i + 1]]
+    regained_at = [float(res.t[i + 1]) for i in change if not lost[i + 1]]
+    x_f = res.path.x_final
+    arrived = np.flatnonzero(res.x >= x_f - 1e-9 * max(1.0, x_f))
+    steps = res.t.size
+    return {
+        "e_max": float(err.max()),
+        "t_end": float(res.t[-1] + (res.t[1] - res.t[0] if steps > 1 else 0.0)),
+        "x_final": float(res.x[-1] if x_end is None else x_end),
+        "torque_excess": float(max(0.0, excess_tau.max())),
+        "torque_usage": float((np.abs(res.tau_cmd) / tau_max).max()),
+        "velocity_excess": float(max(0.0, excess_vel.max())),
+        "saturated_steps": int(
+            np.count_nonzero(np.any(excess_tau > 1e-9 * tau_max, axis=1))
+        ),
+        "infeasible_steps": int(
+            np.count_nonzero(res.status & int(FilterStatus.INFEASIBLE))
+        ),
+        "tracking_lost_at": lost_at,
+        "tracking_regained_at": regained_at,
+        "t_arrival": float(res.t[arrived[0]]) if arrived.size else None,
+        "us_per_period": 1e6 * res.wall_time / max(1, steps),
+    }
+
+
+def scale_trajectory(config, *, use_filter: bool = True, noise: bool = False, progress=None):
+    """Run the closed loop described by a config: the front door.
+
+    Args:
+        config: A YAML file path or a loaded :class:`~trajscale.config.Config`.
+        use_filter: Scale the time-law; ``False`` runs the unscaled reference.
+        noise: Add the config's measurement noise.
+        progress: Called with the fraction done.
+
+    Returns:
+        A :class:`ScalingResult`.
+
+    Raises:
+        TrajscaleError: For any problem with the config, robot or path.
+    """
+    from .config import Config, load_config
+
+    cfg = config if isinstance(config, Config) else load_config(config)
+    scenario = cfg.build()
+    return simulate(
+        scenario.robot,
+        scenario.path,
+        scenario.time_law,
+        kp=cfg.controller.kp,
+        kv=cfg.controller.kv,
+        period=cfg.controller.period,
+        duration=cfg.simulation.duration,
+        max_step=cfg.simulation.max_step,
+        noise=cfg.simulation.noise if noise else None,
+        use_filter=use_filter,
+        velocity_saturation=cfg.simulation.velocity_saturation,
+        progress=progress,
+    )
