@@ -2,19 +2,120 @@
 
 The automatic time-law scaler (:class:`VSFilter`) tracks a reference time-law
 ``r(t)`` at best within the path-acceleration and path-velocity bounds that
-the kinematic bounds estimator derives, once per control period, from the
-robot's joint torque and velocity limits.
+the kinematic bounds estimator (:class:`BoundsEstimator`) derives, once per
+control period, from the robot's joint torque and velocity limits.
+
+Front doors: :func:`scale_trajectory` runs a YAML config in closed loop;
+:class:`OnlineScaler` is the per-period object for a real control loop.
+
+The filter and the exceptions import nothing heavy; the names that need
+Pinocchio are loaded on first use.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+from .exceptions import (
+    ConfigError,
+    InfeasibleError,
+    PathError,
+    RobotModelError,
+    TrajscaleError,
+)
 from .filter import Bounds, FilterStatus, FilterTrace, VSFilter, filter_reference
 
 __version__ = "0.1.0"
 
+#: Public names loaded on first access, with their modules.
+_LAZY = {
+    "BoundsEstimator": "bounds",
+    "Command": "scaling",
+    "ComputedTorque": "control",
+    "Config": "config",
+    "Ellipse": "path",
+    "Linear": "timelaw",
+    "MeasurementNoise": "plant",
+    "OnlineScaler": "scaling",
+    "Path": "path",
+    "PiecewisePolynomial": "timelaw",
+    "Plant": "plant",
+    "Robot": "robot",
+    "ScalingResult": "scaling",
+    "Segment": "path",
+    "Spline": "path",
+    "TimeLaw": "timelaw",
+    "Trapezoidal": "timelaw",
+    "available_robots": "robot",
+    "load_config": "config",
+    "load_robot": "robot",
+    "scale_trajectory": "scaling",
+    "simulate": "scaling",
+}
+
 __all__ = [
     "Bounds",
+    "BoundsEstimator",
+    "Command",
+    "ComputedTorque",
+    "Config",
+    "ConfigError",
+    "Ellipse",
     "FilterStatus",
     "FilterTrace",
+    "InfeasibleError",
+    "Linear",
+    "MeasurementNoise",
+    "OnlineScaler",
+    "Path",
+    "PathError",
+    "PiecewisePolynomial",
+    "Plant",
+    "Robot",
+    "RobotModelError",
+    "ScalingResult",
+    "Segment",
+    "Spline",
+    "TimeLaw",
+    "TrajscaleError",
+    "Trapezoidal",
     "VSFilter",
     "__version__",
+    "available_robots",
     "filter_reference",
+    "load_config",
+    "load_robot",
+    "scale_trajectory",
+    "simulate",
 ]
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'trajscale' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs
+    from .bounds import BoundsEstimator
+    from .config import Config, load_config
+    from .control import ComputedTorque
+    from .path import Ellipse, Path, Segment, Spline
+    from .plant import MeasurementNoise, Plant
+    from .robot import Robot, available_robots, load_robot
+    from .scaling import (
+        Command,
+        OnlineScaler,
+        ScalingResult,
+        scale_trajectory,
+        simulate,
+    )
+    from .timelaw import Linear, PiecewisePolynomial, TimeLaw, Trapezoidal

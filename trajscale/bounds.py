@@ -110,7 +110,9 @@ class BoundsEstimator:
         vel_max = self.velocity_bound(dg)
         return Bounds(acc_min, acc_max, 0.0, vel_max)
 
-    def acceleration_bounds(self, b1: np.ndarray, b2: np.ndarray) -> tuple[float, float]:
+    def acceleration_bounds(
+        self, b1: np.ndarray, b2: np.ndarray
+    ) -> tuple[float, float]:
         """``(U-, U+)`` of (12)-(13) [path units/s^2] from ``b1``, ``b2``.
 
         Written over Python floats: for the few joints of an arm this is

@@ -70,8 +70,10 @@ def _rebuild(cls, message, key, source, line, hint):
 
 
 class ConfigError(TrajscaleError, ValueError):
-    """A configuration file or object is malformed: unknown or missing key,
-    wrong type, out-of-range value."""
+    """A configuration is malformed.
+
+    An unknown or missing key, a wrong type, an out-of-range value.
+    """
 
 
 class RobotModelError(TrajscaleError):

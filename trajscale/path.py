@@ -98,8 +98,7 @@ class Path(abc.ABC):
             f"the path leaves the {side} position limit of {name}: "
             f"q = {q[k, j]:.6g} at x = {xs[k]:.6g}, limit {limit:.6g}",
             key="path",
-            hint="move or shrink the path, or set robot.limits.position_"
-            + side,
+            hint="move or shrink the path, or set robot.limits.position_" + side,
         )
 
 
@@ -210,7 +209,8 @@ class Spline(Path):
         pts = np.asarray(waypoints, dtype=float)
         if pts.ndim != 2 or pts.shape[0] < 2:
             raise PathError(
-                f"waypoints must be a list of at least 2 joint vectors, got {waypoints!r}",
+                "waypoints must be a list of at least 2 joint vectors, "
+                f"got {waypoints!r}",
                 key="path.waypoints",
             )
         if not np.all(np.isfinite(pts)):

@@ -154,7 +154,9 @@ def _rk4(model, data, q, v, tau, damping, vmax, h, steps):
     sixth = h / 6.0
     for _ in range(steps):
         if vmax is not None:
-            pinned = [(i, 1.0 if v[i] > 0.0 else -1.0) for i in rn if abs(v[i]) >= vmax[i]]
+            pinned = [
+                (i, 1.0 if v[i] > 0.0 else -1.0) for i in rn if abs(v[i]) >= vmax[i]
+            ]
         a1 = accel(q, v, 0.0, v, v)
         a2 = accel(q, v, half, v, a1)
         v2 = v_s.copy()

@@ -108,6 +108,30 @@ class Robot:
         """Names of the model's frames."""
         return [f.name for f in self.model.frames]
 
+    @property
+    def prismatic(self) -> np.ndarray:
+        """Per joint, whether it is prismatic (else revolute)."""
+        prefix = len("JointModel")
+        return np.array(
+            [
+                self.model.joints[i].shortname()[prefix:].startswith("P")
+                for i in range(1, self.model.njoints)
+            ]
+        )
+
+    def units(self) -> tuple[str, str, str]:
+        """Units of joint position, velocity and torque, for display.
+
+        ``("m", "m/s", "N")`` for an all-prismatic robot, ``("rad", "rad/s",
+        "N m")`` for an all-revolute one, both joined with ``|`` if mixed.
+        """
+        linear, angular = ("m", "m/s", "N"), ("rad", "rad/s", "N m")
+        if self.prismatic.all():
+            return linear
+        if not self.prismatic.any():
+            return angular
+        return tuple(f"{a}|{b}" for a, b in zip(linear, angular, strict=True))
+
     def clipped_torque(self, tau: np.ndarray) -> np.ndarray:
         """``tau`` saturated to the torque limits [N or N m]."""
         return np.clip(tau, -self.torque_limit, self.torque_limit)
@@ -130,7 +154,9 @@ def available_robots() -> dict[str, str]:
     The URDF files of ``robots/`` and the example-robot-data arms of its
     registry. Other fixed-base example-robot-data names load too.
     """
-    out = {p.stem: f"built-in URDF {p.name}" for p in sorted(robots_dir().glob("*.urdf"))}
+    out = {
+        p.stem: f"built-in URDF {p.name}" for p in sorted(robots_dir().glob("*.urdf"))
+    }
     for name, entry in _erd_registry().items():
         out[name] = f"example-robot-data: {entry.get('description', name)}"
     return out
@@ -220,7 +246,11 @@ def load_robot(
         candidate = Path(base_dir) / candidate
     looks_like_file = spec_str.endswith((".urdf", ".xml")) or os.sep in spec_str
     if candidate.is_file():
-        urdf_path, package_dirs, name = candidate, [str(candidate.parent)], candidate.stem
+        urdf_path, package_dirs, name = (
+            candidate,
+            [str(candidate.parent)],
+            candidate.stem,
+        )
         source = str(candidate)
     elif looks_like_file:
         raise RobotModelError(
@@ -269,7 +299,9 @@ def load_robot(
             raise RobotModelError(
                 f"unknown limit '{key}'",
                 key=f"robot.limits.{key}",
-                hint=f"did you mean '{close[0]}'?" if close else "limits: " + ", ".join(values),
+                hint=f"did you mean '{close[0]}'?"
+                if close
+                else "limits: " + ", ".join(values),
             )
         values[key] = _per_joint(value, n, f"robot.limits.{key}")
     joint_names = [model.names[i] for i in range(1, model.njoints)]
@@ -380,7 +412,11 @@ def _check_limits(values, joint_names, name, overrides) -> None:
             if not (np.isfinite(v) and v > 0.0)
         ]
         if bad and positive:
-            given = "given" if key in overrides else f"read from the URDF '{LIMIT_KEYS[key]}'"
+            given = (
+                "given"
+                if key in overrides
+                else f"read from the URDF '{LIMIT_KEYS[key]}'"
+            )
             raise RobotModelError(
                 f"robot '{name}' has no usable {key.replace('_', ' ')} for "
                 + ", ".join(bad)

@@ -78,8 +78,10 @@ class Command:
 
     @property
     def q_ddot_d(self) -> np.ndarray:
-        """Desired joint accelerations ``Gamma'' xdot^2 + Gamma' xddot``
-        [m/s^2 or rad/s^2]."""
+        """Desired joint accelerations [m/s^2 or rad/s^2].
+
+        ``Gamma''(x) xdot^2 + Gamma'(x) xddot``.
+        """
         return self.ddq_path * (self.x_dot * self.x_dot) + self.dq_path * self.x_ddot
 
     @property
@@ -242,10 +244,23 @@ class ScalingResult:
 
     def series(self) -> dict[str, np.ndarray]:
         """The time series by name, for ``numpy.savez`` or a CSV."""
-        names = (
-            "t r x x_dot x_ddot acc_min acc_max vel_max q q_dot q_d q_dot_d "
-            "tau_cmd tau status"
-        ).split()
+        names = [
+            "t",
+            "r",
+            "x",
+            "x_dot",
+            "x_ddot",
+            "acc_min",
+            "acc_max",
+            "vel_max",
+            "q",
+            "q_dot",
+            "q_d",
+            "q_dot_d",
+            "tau_cmd",
+            "tau",
+            "status",
+        ]
         return {name: getattr(self, name) for name in names}
 
 
@@ -288,9 +303,7 @@ def simulate(
     if duration is None:
         duration = time_law.duration + 2.0
     n_steps = int(round(duration / period))
-    scaler = OnlineScaler(
-        robot, path, time_law, kp, kv, period, use_filter=use_filter
-    )
+    scaler = OnlineScaler(robot, path, time_law, kp, kv, period, use_filter=use_filter)
     q0 = path.evaluate(0.0)[0]
     plant = Plant(
         robot,
@@ -353,7 +366,9 @@ def simulate(
         use_filter=use_filter,
         wall_time=wall,
     )
-    result.metrics = compute_metrics(result, x_end=scaler.filter.x if use_filter else None)
+    result.metrics = compute_metrics(
+        result, x_end=scaler.filter.x if use_filter else None
+    )
     return result
 
 
@@ -362,7 +377,8 @@ def compute_metrics(res: ScalingResult, x_end: float | None = None) -> dict[str,
 
     Keys: ``e_max`` [m or rad], the largest ``||Gamma(x_k) - q(t_k)||``;
     ``t_end`` [s]; ``x_final`` [path units]; ``torque_excess`` [N or N m],
-    the largest ``|tau_cmd_i| - tau_max_i`` (0 if never exceeded);
+    the largest ``|tau_cmd_i| - tau_max_i`` (0 if never exceeded by more
+    than 1e-9 of the limit, i.e. rounding);
     ``torque_usage``, the largest ``|tau_cmd_i| / tau_max_i``;
     ``velocity_excess`` [m/s or rad/s], the largest ``|qdot_d_i| - qdot_max_i``
     (0 if never); ``saturated_steps``; ``infeasible_steps`` (filter status
@@ -374,8 +390,9 @@ def compute_metrics(res: ScalingResult, x_end: float | None = None) -> dict[str,
     robot = res.robot
     tau_max = robot.torque_limit
     err = np.linalg.norm(res.q_d - res.q, axis=1)
-    excess_tau = np.abs(res.tau_cmd) - tau_max
-    excess_vel = np.abs(res.q_dot_d) - robot.velocity_limit
+    # Excesses below 1e-9 of a limit are rounding, not excess.
+    excess_tau = np.abs(res.tau_cmd) - tau_max * (1.0 + 1e-9)
+    excess_vel = np.abs(res.q_dot_d) - robot.velocity_limit * (1.0 + 1e-9)
     lost = np.abs(res.x - res.r) > TRACKING_TOLERANCE
     change = np.flatnonzero(np.diff(lost.astype(np.int8)))
     lost_at = [float(res.t[i + 1]) for i in change if lost[i + 1]]
@@ -390,9 +407,7 @@ def compute_metrics(res: ScalingResult, x_end: float | None = None) -> dict[str,
         "torque_excess": float(max(0.0, excess_tau.max())),
         "torque_usage": float((np.abs(res.tau_cmd) / tau_max).max()),
         "velocity_excess": float(max(0.0, excess_vel.max())),
-        "saturated_steps": int(
-            np.count_nonzero(np.any(excess_tau > 1e-9 * tau_max, axis=1))
-        ),
+        "saturated_steps": int(np.count_nonzero(np.any(excess_tau > 0.0, axis=1))),
         "infeasible_steps": int(
             np.count_nonzero(res.status & int(FilterStatus.INFEASIBLE))
         ),
@@ -403,7 +418,9 @@ def compute_metrics(res: ScalingResult, x_end: float | None = None) -> dict[str,
     }
 
 
-def scale_trajectory(config, *, use_filter: bool = True, noise: bool = False, progress=None):
+def scale_trajectory(
+    config, *, use_filter: bool = True, noise: bool = False, progress=None
+):
     """Run the closed loop described by a config: the front door.
 
     Args:

@@ -39,8 +39,12 @@ class TimeLaw(abc.ABC):
 
     @abc.abstractmethod
     def evaluate(self, t: float) -> tuple[float, float, float]:
-        """``r(t)`` [path units], ``r_dot(t)`` [path units/s] and
-        ``r_ddot(t)`` [path units/s^2] at time ``t`` [s]."""
+        """The reference and its derivatives at time ``t`` [s].
+
+        Returns:
+            ``r(t)`` [path units], ``r_dot(t)`` [path units/s] and
+            ``r_ddot(t)`` [path units/s^2].
+        """
 
     def r(self, t: float) -> float:
         """``r(t)`` alone [path units]."""
@@ -115,6 +119,31 @@ class PiecewisePolynomial(TimeLaw):
                     key=f"time_law.pieces[{j}].coeffs",
                     hint="each piece must start where the previous one ends",
                 )
+
+    @classmethod
+    def from_config(cls, pieces) -> PiecewisePolynomial:
+        """From YAML ``pieces: [{until: t [s], coeffs: [c0, c1, ...]}, ...]``."""
+        if not isinstance(pieces, list) or not pieces:
+            raise PathError(
+                "expected a list of pieces {until: ..., coeffs: [...]}",
+                key="time_law.pieces",
+            )
+        breaks, coeffs = [], []
+        for j, piece in enumerate(pieces):
+            if not isinstance(piece, dict) or set(piece) != {"until", "coeffs"}:
+                raise PathError(
+                    f"piece {j} must have exactly the keys 'until' and 'coeffs', "
+                    f"got {piece!r}",
+                    key=f"time_law.pieces[{j}]",
+                )
+            if not isinstance(piece["coeffs"], list):
+                raise PathError(
+                    "expected a list of coefficients, lowest power first",
+                    key=f"time_law.pieces[{j}].coeffs",
+                )
+            breaks.append(piece["until"])
+            coeffs.append(piece["coeffs"])
+        return cls(breaks, coeffs)
 
     def _poly(self, j: int, t: float) -> tuple[float, float, float]:
         r = rd = rdd = 0.0
