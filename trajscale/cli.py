@@ -124,7 +124,7 @@ _ROWS = [
 
 
 def _table(m: dict, units: tuple[str, str, str]) -> str:
-    q, v, tau = units
+    u_q, u_v, u_tau = units
     lines = []
     for key, what, fmt, unit in _ROWS:
         if key not in m:
@@ -137,7 +137,7 @@ def _table(m: dict, units: tuple[str, str, str]) -> str:
             text = text or "-"
         else:
             text = fmt.format(v)
-        unit = unit.format(q=q, v=v, tau=tau)
+        unit = unit.format(q=u_q, v=u_v, tau=u_tau)
         lines.append(f"  {what:40s} {text:>14s} {unit}".rstrip())
     return "\n".join(lines)
 

@@ -251,12 +251,17 @@ class Spline(Path):
     def evaluate(self, x):
         i = self._segment(x)
         t = x - self._breaks[i]
-        c0, c1, c2, c3 = self._coef[i]
-        return (
-            c0 + t * (c1 + t * (c2 + t * c3)),
-            c1 + t * (2.0 * c2 + 3.0 * t * c3),
-            2.0 * c2 + 6.0 * t * c3,
+        t2 = t * t
+        # Rows: the monomials 1, t, t^2, t^3 and their first two derivatives.
+        powers = np.array(
+            [
+                [1.0, t, t2, t2 * t],
+                [0.0, 1.0, 2.0 * t, 3.0 * t2],
+                [0.0, 0.0, 2.0, 6.0 * t],
+            ]
         )
+        out = powers @ self._coef[i]
+        return out[0], out[1], out[2]
 
     def sample(self, xs):
         xs = np.asarray(xs, dtype=float)

@@ -102,7 +102,10 @@ class Robot:
                 hint=(f"did you mean {', '.join(close)}?" if close else None)
                 or "frames: " + ", ".join(self.frame_names()),
             )
-        return self.model.getFrameId(frame)
+        # A name can be both a joint frame and a body frame: take the body.
+        matches = [i for i, f in enumerate(self.model.frames) if f.name == frame]
+        bodies = [i for i in matches if self.model.frames[i].type == pin.FrameType.BODY]
+        return (bodies or matches)[0]
 
     def frame_names(self) -> list[str]:
         """Names of the model's frames."""
@@ -335,8 +338,34 @@ def load_robot(
 
 
 def _validate_urdf(path: Path) -> None:
+    """Check a URDF before Pinocchio sees it.
+
+    A strict XML parse first (it gives the line of a syntax error), then
+    yourdfpy's URDF validation (missing limits, dangling links, ...).
+    """
+    import logging
+    import xml.etree.ElementTree as ET
+
     import yourdfpy
 
+    try:
+        ET.parse(path)
+    except ET.ParseError as exc:
+        line = exc.position[0] if exc.position else None
+        raise RobotModelError(
+            f"{path} is not a readable URDF: {exc}",
+            key="robot.urdf",
+            source=str(path),
+            line=line,
+            hint="fix the XML syntax",
+        ) from None
+    except OSError as exc:
+        raise RobotModelError(
+            f"cannot read {path}: {exc.strerror}", key="robot.urdf"
+        ) from None
+    log = logging.getLogger("yourdfpy")
+    level = log.level
+    log.setLevel(logging.CRITICAL)  # its parse messages are ours to report
     try:
         urdf = yourdfpy.URDF.load(
             str(path),
@@ -345,13 +374,16 @@ def _validate_urdf(path: Path) -> None:
             build_collision_scene_graph=False,
             load_collision_meshes=False,
         )
-    except Exception as exc:  # lxml and yourdfpy raise many kinds
+        valid = urdf.validate()
+    except Exception as exc:  # yourdfpy raises many kinds
         raise RobotModelError(
             f"{path} is not a readable URDF: {exc}",
             key="robot.urdf",
-            hint="check the XML against the URDF specification",
+            hint="check it against the URDF specification",
         ) from exc
-    if not urdf.validate():
+    finally:
+        log.setLevel(level)
+    if not valid:
         problems = "; ".join(str(e) for e in urdf._errors) or "unknown problem"
         raise RobotModelError(
             f"{path} is not a valid URDF: {problems}", key="robot.urdf"

@@ -1,0 +1,78 @@
+"""The command line: runs, outputs, and one-line errors with status 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from trajscale._resources import configs_dir
+from trajscale.cli import main
+
+PAPER = configs_dir() / "paper_xy.yaml"
+
+
+@pytest.fixture()
+def short_paper(tmp_path):
+    data = yaml.safe_load(PAPER.read_text())
+    data["simulation"]["duration"] = 1.0
+    data["time_law"] = {"type": "linear", "rate": 2.0, "x_final": "2*pi"}
+    f = tmp_path / "short.yaml"
+    f.write_text(yaml.safe_dump(data))
+    return f
+
+
+def test_run_writes_metrics_and_series(short_paper, tmp_path, capsys):
+    out = tmp_path / "out"
+    js = tmp_path / "m.json"
+    assert main(["run", str(short_paper), "--json", str(js), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "max path error" in text and "with the filter" in text
+    metrics = json.loads(js.read_text())
+    assert metrics["e_max"] > 0 and metrics["t_end"] == pytest.approx(1.0)
+    series = np.load(out / "series.npz")
+    assert series["q"].shape == (1000, 2)
+    header = (out / "series.csv").read_text().splitlines()[0]
+    assert header.startswith("t,r,x,x_dot")
+
+
+def test_no_filter_follows_r(short_paper, tmp_path):
+    js = tmp_path / "m.json"
+    assert main(["run", str(short_paper), "--no-filter", "--json", str(js)]) == 0
+    assert json.loads(js.read_text())["tracking_lost_at"] == []
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["run", "missing.yaml"], "config file 'missing.yaml' not found"),
+        (["run"], "required: config"),
+        (["fly"], "invalid choice"),
+    ],
+)
+def test_errors_are_one_line_with_status_2(args, match):
+    proc = subprocess.run(
+        [sys.executable, "-m", "trajscale", *args], capture_output=True, text=True
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and match in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_config_error_exits_2_naming_the_key(tmp_path):
+    data = yaml.safe_load(PAPER.read_text())
+    data["controller"]["kp"] = "strong"
+    f = tmp_path / "bad.yaml"
+    f.write_text(yaml.safe_dump(data))
+    proc = subprocess.run(
+        [sys.executable, "-m", "trajscale", "run", str(f)],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "controller.kp" in proc.stderr

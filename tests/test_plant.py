@@ -1,0 +1,81 @@
+"""Unit tests of the simulated plant: RK4 against closed forms and SciPy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.integrate import solve_ivp
+
+from trajscale import MeasurementNoise, Plant, load_robot
+
+M = np.array([23.90 + 3.88, 3.88])  # joint-space masses of the XY robot [kg]
+B = np.array([1.5e-3, 2.8e-3])  # [N s/m]
+
+
+@pytest.fixture(scope="module")
+def xy():
+    return load_robot("prismatic_xy")
+
+
+def test_constant_force_with_friction_matches_closed_form(xy):
+    """m qddot = F - B qdot: exponential approach to F / B."""
+    q0, v0 = np.array([0.1, -0.2]), np.array([0.05, -0.1])
+    force = np.array([0.3, -0.2])  # small enough to stay below 0.65 m/s
+    plant = Plant(xy, q0, v0)
+    t = 0.0
+    for _ in range(200):
+        plant.advance(force, 1e-3)
+        t += 1e-3
+    k = B / M
+    v_inf = force / B
+    v = v_inf + (v0 - v_inf) * np.exp(-k * t)
+    q = q0 + v_inf * t - (v0 - v_inf) * np.expm1(-k * t) / k  # expm1: k is tiny
+    np.testing.assert_allclose(plant.q_dot, v, rtol=1e-10)
+    np.testing.assert_allclose(plant.q, q, rtol=1e-10)
+    assert plant.t == pytest.approx(0.2)
+
+
+def test_panda_matches_scipy_at_tight_tolerance():
+    robot = load_robot("panda")
+    model, data = robot.model, robot.model.createData()
+    q0 = np.array([0.1, -0.5, 0.2, -2.0, 0.1, 1.5, 0.7])
+    v0 = np.array([0.3, -0.2, 0.4, 0.1, -0.5, 0.2, 0.6])
+    tau = pin.rnea(model, data, q0, np.zeros(7), np.zeros(7)) + 2.0
+    plant = Plant(robot, q0, v0, velocity_saturation=False)
+    for _ in range(20):
+        plant.advance(tau, 1e-3)
+
+    def rhs(_, s):
+        q, v = s[:7], s[7:]
+        return np.r_[v, pin.aba(model, data, q, v, tau - robot.damping * v)]
+
+    sol = solve_ivp(rhs, (0, 0.02), np.r_[q0, v0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(plant.q, sol.y[:7, -1], atol=1e-10)
+    np.testing.assert_allclose(plant.q_dot, sol.y[7:, -1], atol=1e-9)
+
+
+def test_velocity_saturates_at_the_limit_and_can_come_back(xy):
+    plant = Plant(xy, np.zeros(2))
+    push = np.array([15.0, 15.0])
+    peak = 0.0
+    for _ in range(500):  # 15 N on 3.88 kg: far past 0.65 m/s without the limit
+        plant.advance(push, 1e-3)
+        peak = max(peak, np.abs(plant.q_dot).max())
+    assert peak <= 0.65
+    assert plant.q_dot[1] == pytest.approx(0.65)
+    for _ in range(10):
+        plant.advance(-push, 1e-3)
+    assert plant.q_dot[1] < 0.65 - 0.03  # braking is not blocked by the limit
+
+
+def test_noise_is_seeded_bounded_and_off_by_default(xy):
+    q = np.array([0.2, 0.3])
+    clean = Plant(xy, q)
+    np.testing.assert_array_equal(clean.measure()[0], q)
+    nz = MeasurementNoise(q=0.01, q_dot=0.04, seed=7)
+    a, b = Plant(xy, q, noise=nz), Plant(xy, q, noise=nz)
+    samples = np.array([a.measure()[0] for _ in range(2000)])
+    np.testing.assert_array_equal(samples[0], b.measure()[0])
+    assert np.abs(samples - q).max() <= 0.01
+    assert np.ptp(samples[:, 0]) > 0.019  # about 2e-2 peak to peak
