@@ -17,7 +17,7 @@ from __future__ import annotations
 import difflib
 import functools
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -72,6 +72,16 @@ class Robot:
     joint_names: list[str]
     locked_joints: dict[str, float] = field(default_factory=dict)
     default_frame: str | None = None
+    #: Frames whose traces replays draw: the tool of each arm.
+    tool_frames: list[str] = field(default_factory=list)
+    _visual_builder: Callable[[], pin.GeometryModel] | None = field(
+        default=None, repr=False
+    )
+    _visual: pin.GeometryModel | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if not self.tool_frames and self.default_frame:
+            self.tool_frames = [self.default_frame]
 
     @property
     def n(self) -> int:
@@ -81,6 +91,28 @@ class Robot:
     def new_data(self) -> pin.Data:
         """A fresh ``pinocchio.Data`` for this model."""
         return self.model.createData()
+
+    def visual_model(self) -> pin.GeometryModel:
+        """The visual geometry matching :attr:`model` (built once, on demand).
+
+        Reads the URDF's meshes; used by replays only.
+
+        Raises:
+            RobotModelError: The geometry cannot be built (missing meshes).
+        """
+        if self._visual is None:
+            if self._visual_builder is None:
+                self._visual = pin.GeometryModel()
+            else:
+                try:
+                    self._visual = self._visual_builder()
+                except (ValueError, RuntimeError, OSError) as exc:
+                    raise RobotModelError(
+                        f"cannot build the visual geometry of robot "
+                        f"'{self.name}': {exc}",
+                        hint="check the mesh files the URDF refers to",
+                    ) from exc
+        return self._visual
 
     def frame_id(self, frame: str | None = None) -> int:
         """Index of a frame of the model (default: the robot's tool frame).
@@ -283,8 +315,16 @@ def load_robot(
 
     locks = dict(registry_entry.get("locked_joints") or {})
     locks.update(locked_joints or {})
-    model = _lock(full, locks, name)
+    model, lock_ids, q_ref = _lock(full, locks, name)
     _check_joints(model, name)
+
+    def build_visual() -> pin.GeometryModel:
+        geom = pin.buildGeomFromUrdf(
+            full, str(urdf_path), pin.GeometryType.VISUAL, package_dirs=package_dirs
+        )
+        if lock_ids:
+            _, geom = pin.buildReducedModel(full, geom, lock_ids, q_ref)
+        return geom
 
     overrides = dict(registry_entry.get("limits") or {})
     overrides.update(limits or {})
@@ -330,6 +370,7 @@ def load_robot(
         default_frame=end_effector
         or registry_entry.get("end_effector")
         or model.frames[len(model.frames) - 1].name,
+        _visual_builder=build_visual,
         **values,
     )
     if end_effector is not None:
@@ -390,10 +431,17 @@ def _validate_urdf(path: Path) -> None:
         )
 
 
-def _lock(model: pin.Model, locks: Mapping[str, float], name: str) -> pin.Model:
-    if not locks:
-        return model
+def _lock(
+    model: pin.Model, locks: Mapping[str, float], name: str
+) -> tuple[pin.Model, list[int], np.ndarray]:
+    """Hold the joints of ``locks`` fixed.
+
+    Returns the reduced model, the locked joint ids and the reference
+    configuration they were locked at.
+    """
     q_ref = pin.neutral(model)
+    if not locks:
+        return model, [], q_ref
     ids = []
     for joint, value in locks.items():
         if not model.existJointName(joint):
@@ -406,7 +454,7 @@ def _lock(model: pin.Model, locks: Mapping[str, float], name: str) -> pin.Model:
         ids.append(jid)
         if model.joints[jid].nq == 1:
             q_ref[model.joints[jid].idx_q] = float(value)
-    return pin.buildReducedModel(model, ids, q_ref)
+    return pin.buildReducedModel(model, ids, q_ref), ids, q_ref
 
 
 def _check_joints(model: pin.Model, name: str) -> None:
