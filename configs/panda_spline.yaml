@@ -22,10 +22,10 @@ time_law:
   v_max: 1.5                    # [1/s]
   a_max: 6.0                    # [1/s^2]
 
-controller:
-  kp: [400, 400, 400, 400, 100, 100, 100]   # [N m/rad]
-  kv: [40, 40, 40, 40, 10, 10, 10]          # [N m s/rad]
-  period: 1.0e-3
+controller:                     # gains chosen for the 1 kHz loop: where joints 1
+  kp: [300, 300, 300, 300, 40, 40, 15]   # and 3 align, their relative mode has
+  kv: [20, 20, 20, 20, 3, 3, 1]          # little inertia, and higher kv T / H
+  period: 1.0e-3                         # makes the loop unstable
 
 simulation:
   duration: 3.0

@@ -28,6 +28,9 @@ controller:
   kv: [60, 60]                  # [N s/m]
   period: 1.0e-3                # [s], controller and filter
 
+filter:
+  guard: false                  # the paper's filter alone (see paper_xy_guard.yaml)
+
 simulation:
   duration: 10.0                # [s]
   max_step: 1.0e-4              # [s], Runge-Kutta step

@@ -27,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from .filter import Bounds
+from .guard import VelocityGuard
 from .path import Path
 from .robot import Robot
 
@@ -43,6 +44,10 @@ class BoundsEstimator:
         path: The joint-space path ``Gamma``.
         kp: Proportional gains ``Kp`` per joint [N/m or N m/rad].
         kv: Derivative gains ``Kv`` per joint [N s/m or N m s/rad].
+        guard: Optional look-ahead :class:`~trajscale.guard.VelocityGuard`;
+            ``xdot+`` is then also capped by its ``xdot_c`` evaluated one
+            period ahead, at ``x + period * xdot``.
+        period: Control period [s], needed with ``guard``.
 
     After :meth:`update`, these attributes hold the terms of the period
     (arrays of shape ``(n,)``, overwritten at the next call):
@@ -55,12 +60,26 @@ class BoundsEstimator:
         b2: ``b2`` of (11) with the feedback terms [N or N m].
         b2_ff: ``b2`` without the feedback terms: the feed-forward part [N or N m].
         torque_joint: Index of the joint that sets ``U+`` (-1 if none).
-        velocity_joint: Index of the joint that sets ``xdot+`` (-1 if none).
+        velocity_joint: Index of the joint that sets ``xdot+`` (-1 if none,
+            or if the guard set it).
     """
 
-    def __init__(self, robot: Robot, path: Path, kp, kv) -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        path: Path,
+        kp,
+        kv,
+        *,
+        guard: VelocityGuard | None = None,
+        period: float = 0.0,
+    ) -> None:
+        if guard is not None and not period > 0.0:
+            raise ValueError("a guard needs the control period (period > 0 s)")
         self.robot = robot
         self.path = path
+        self.guard = guard
+        self.period = period
         n = robot.n
         self._model = robot.model
         self._data = robot.new_data()
@@ -108,6 +127,11 @@ class BoundsEstimator:
         self.b1, self.b2_ff, self.b2 = b1, b2_ff, b2
         acc_min, acc_max = self.acceleration_bounds(b1, b2)
         vel_max = self.velocity_bound(dg)
+        if self.guard is not None:
+            v_c = self.guard(x + self.period * x_dot)
+            if v_c < vel_max:
+                vel_max = v_c
+                self.velocity_joint = -1  # set by the guard, not by a joint
         return Bounds(acc_min, acc_max, 0.0, vel_max)
 
     def acceleration_bounds(

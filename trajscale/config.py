@@ -130,9 +130,16 @@ class SimulationConfig:
 
 @dataclass(frozen=True)
 class FilterConfig:
-    """``filter:`` section."""
+    """``filter:`` section.
+
+    ``enabled`` scales the time-law at all; ``guard`` is the look-ahead
+    velocity guard (:mod:`trajscale.guard`): ``False`` for the paper's filter
+    alone, else the options of :class:`~trajscale.guard.VelocityGuard`
+    (empty for its defaults). On unless a config says ``guard: false``.
+    """
 
     enabled: bool = True
+    guard: Mapping[str, Any] | None = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -545,10 +552,41 @@ class _Parser:
         )
 
     def filter(self, value) -> FilterConfig:
-        value = self.mapping(value, "filter", {"enabled"})
-        return FilterConfig(
-            enabled=self.boolean(value.get("enabled", True), "filter.enabled")
+        value = self.mapping(value, "filter", {"enabled", "guard"})
+        enabled = self.boolean(value.get("enabled", True), "filter.enabled")
+        guard = value.get("guard", True)
+        if isinstance(guard, bool):
+            return FilterConfig(enabled=enabled, guard={} if guard else None)
+        options = self.mapping(
+            guard, "filter.guard", {"margin", "grid", "end_velocity"}
         )
+        out: dict[str, Any] = {}
+        if "margin" in options:
+            margin = self.number(
+                options["margin"], "filter.guard.margin", nonnegative=True
+            )
+            if margin >= 1.0:
+                raise self.error(
+                    "filter.guard.margin", f"must be below 1, got {margin!r}"
+                )
+            out["margin"] = margin
+        if "grid" in options:
+            grid = options["grid"]
+            if (
+                isinstance(grid, bool)
+                or not isinstance(grid, int)
+                or not 2 <= grid <= 10**6
+            ):
+                raise self.error(
+                    "filter.guard.grid",
+                    f"expected an integer from 2 to 1e6, got {grid!r}",
+                )
+            out["grid"] = grid
+        if "end_velocity" in options:
+            out["end_velocity"] = self.number(
+                options["end_velocity"], "filter.guard.end_velocity", nonnegative=True
+            )
+        return FilterConfig(enabled=enabled, guard=out)
 
 
 #: Parameters of path and time-law classes that are not numbers.

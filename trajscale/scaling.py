@@ -23,6 +23,7 @@ import numpy as np
 from .bounds import BoundsEstimator
 from .control import path_torque
 from .filter import Bounds, FilterStatus, VSFilter
+from .guard import VelocityGuard
 from .path import Path
 from .plant import MeasurementNoise, Plant
 from .robot import Robot
@@ -102,6 +103,12 @@ class OnlineScaler:
         period: Control period ``T`` [s].
         use_filter: Scale the time-law (``False``: follow ``r(t)`` as given,
             the paper's comparison run).
+        guard: The look-ahead velocity guard (:mod:`trajscale.guard`):
+            ``False`` for the paper's filter alone, ``True`` for the defaults,
+            or a dict of :class:`~trajscale.guard.VelocityGuard` options
+            (``margin``, ``grid``, ``end_velocity``). With the guard the
+            reference is also clamped to the path end, so ``x`` stops at
+            ``x_final`` whatever the time-law does there.
 
     Example:
         >>> scaler = OnlineScaler(robot, path, time_law, kp, kv, 1e-3)
@@ -121,6 +128,7 @@ class OnlineScaler:
         period: float,
         *,
         use_filter: bool = True,
+        guard: bool | dict = False,
     ) -> None:
         if not (period > 0.0 and math.isfinite(period)):
             raise ValueError(f"period = {period!r} s must be > 0")
@@ -129,7 +137,14 @@ class OnlineScaler:
         self.time_law = time_law
         self.period = float(period)
         self.use_filter = use_filter
-        self.estimator = BoundsEstimator(robot, path, kp, kv)
+        self.guard = None
+        if guard and use_filter:
+            options = guard if isinstance(guard, dict) else {}
+            self.guard = VelocityGuard.cached(robot, path, **options)
+        self._x_end = path.x_final if self.guard is not None else math.inf
+        self.estimator = BoundsEstimator(
+            robot, path, kp, kv, guard=self.guard, period=self.period
+        )
         self.filter = VSFilter(self.period)
         self._tau_max = robot.torque_limit
         self._tau_min = -robot.torque_limit
@@ -157,12 +172,16 @@ class OnlineScaler:
         kbe = self.estimator
         f = self.filter
         if self.use_filter:
-            r = law.r(t)
-            r_dot = (law.r(t + T) - r) / T  # forward difference, held (paper)
+            x_end = self._x_end
+            r = min(law.r(t), x_end)
+            r_next = min(law.r(t + T), x_end)
+            r_dot = (r_next - r) / T  # forward difference, held (paper)
             x, x_dot = f.x, f.x_dot
             bounds = kbe.update(x, x_dot, q, q_dot)
             u = f.step(r, r_dot, bounds)
             status = f.status_code
+            if f.x >= x_end:  # the exact stop at the path end (guard mode)
+                f.x, f.x_dot = x_end, 0.0
         else:
             r, x_dot, u = law.evaluate(t)
             x = r
@@ -276,6 +295,7 @@ def simulate(
     max_step: float = 1e-4,
     noise: MeasurementNoise | None = None,
     use_filter: bool = True,
+    guard: bool | dict = False,
     velocity_saturation: bool = True,
     progress: Callable[[float], None] | None = None,
 ) -> ScalingResult:
@@ -294,6 +314,7 @@ def simulate(
         max_step: Largest Runge-Kutta step of the plant [s].
         noise: Measurement noise, or ``None``.
         use_filter: Scale the time-law (``False``: the unscaled comparison).
+        guard: Look-ahead velocity guard, as for :class:`OnlineScaler`.
         velocity_saturation: Saturate joint velocities in the plant.
         progress: Called with the fraction done, about every 1 %.
 
@@ -303,7 +324,9 @@ def simulate(
     if duration is None:
         duration = time_law.duration + 2.0
     n_steps = int(round(duration / period))
-    scaler = OnlineScaler(robot, path, time_law, kp, kv, period, use_filter=use_filter)
+    scaler = OnlineScaler(
+        robot, path, time_law, kp, kv, period, use_filter=use_filter, guard=guard
+    )
     q0 = path.evaluate(0.0)[0]
     plant = Plant(
         robot,
@@ -450,6 +473,7 @@ def scale_trajectory(
         max_step=cfg.simulation.max_step,
         noise=cfg.simulation.noise if noise else None,
         use_filter=use_filter,
+        guard=False if cfg.filter.guard is None else dict(cfg.filter.guard) or True,
         velocity_saturation=cfg.simulation.velocity_saturation,
         progress=progress,
     )

@@ -1,0 +1,148 @@
+"""The look-ahead velocity guard and the exact stop at the path end.
+
+Unit tests of the controllable velocity profile against closed forms, and
+integration tests of references 1, 3, 10 and 100 times too fast on the
+paper's path and on a Panda path: no NaN, no infeasible step, torques within
+the limits before saturation, and a stop at rest exactly at ``x_final``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from trajscale import FilterStatus, InfeasibleError, load_config, load_robot, simulate
+from trajscale._resources import configs_dir
+from trajscale.guard import VelocityGuard, _path_dynamics
+from trajscale.path import Segment
+from trajscale.timelaw import Linear
+
+M = np.array([23.90 + 3.88, 3.88])
+
+
+@pytest.fixture(scope="module")
+def paper():
+    cfg = load_config(configs_dir() / "paper_xy.yaml")
+    sc = cfg.build()
+    return sc, cfg.gains(2)
+
+
+@pytest.fixture(scope="module")
+def panda():
+    cfg = load_config(configs_dir() / "panda_spline.yaml")
+    sc = cfg.build()
+    return sc, cfg.gains(7)
+
+
+def test_braking_curve_of_a_straight_line_is_the_closed_form():
+    """No gravity, no curvature: xdot_c^2 = 2 a (x_f - x), capped by the joint
+    velocities, with a the deceleration the weakest joint allows."""
+    robot = load_robot("prismatic_xy")
+    path = Segment([0.0, -0.5], [0.6, 0.3])  # Gamma' = (0.6, 0.8)
+    margin = 0.05
+    guard = VelocityGuard(robot, path, margin=margin, grid=500)
+    dg = np.array([0.6, 0.8])
+    tau = 15.0 * (1 - margin) - robot.damping * robot.velocity_limit
+    decel = (tau / (M * dg)).min()
+    v_joint = (0.65 / dg).min()
+    xs = np.linspace(0, 1, 101)
+    expected = np.sqrt(np.minimum(2 * decel * (1 - xs), v_joint**2))
+    got = np.array([guard(x) for x in xs])
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
+    assert guard(1.0) == 0.0 and guard(1.5) == 0.0
+
+
+def test_end_velocity_is_honoured():
+    robot = load_robot("prismatic_xy")
+    path = Segment([0.0, -0.5], [0.6, 0.3])
+    guard = VelocityGuard(robot, path, end_velocity=0.2)
+    assert guard(1.0) == pytest.approx(0.2)
+
+
+def test_paper_profile_gives_the_toppra_minimum_time(paper):
+    """A forward pass at full acceleration under xdot_c (margin 0) crosses
+    the path in TOPP-RA's T* = 6.032 s (issue 6's figure)."""
+    sc, _ = paper
+    guard = VelocityGuard(sc.robot, sc.path, margin=0.0, grid=2000)
+    xs, _ = guard.profile()
+    a, b, g, _ = _path_dynamics(sc.robot, sc.path, xs)
+    dx = xs[1] - xs[0]
+    s, total = 0.0, 0.0
+    for i in range(xs.size - 1):
+        act = np.abs(a[i]) > 1e-12
+        ai, rest = a[i][act], (g[i] + b[i] * s)[act]
+        u = np.min(np.maximum((15 - rest) / ai, (-15 - rest) / ai))
+        s_next = min(s + 2 * dx * u, guard.s_max[i + 1])
+        total += 2 * dx / (math.sqrt(s) + math.sqrt(max(s_next, 0.0)))
+        s = s_next
+    assert total == pytest.approx(6.032, abs=0.005)
+
+
+def test_prepass_is_cached_and_quick(panda):
+    sc, _ = panda
+    t0 = time.perf_counter()
+    g1 = VelocityGuard.cached(sc.robot, sc.path, grid=1000)
+    assert VelocityGuard.cached(sc.robot, sc.path, grid=1000) is g1
+    assert VelocityGuard.cached(sc.robot, sc.path, grid=500) is not g1
+    assert time.perf_counter() - t0 < 10.0  # generous: timing is a benchmark's job
+
+
+def test_a_path_gravity_forbids_is_reported():
+    robot = load_robot("double_pendulum", limits={"torque_limit": 0.5})
+    path = Segment([0.5, 0.0], [1.5, 0.0])  # held sideways against gravity
+    with pytest.raises(InfeasibleError, match="cannot be followed"):
+        VelocityGuard(robot, path)
+
+
+def _check_run(res, x_final):
+    m = res.metrics
+    assert np.all(np.isfinite(res.q)) and np.all(np.isfinite(res.x))
+    assert m["infeasible_steps"] == 0
+    assert not np.any(res.status & int(FilterStatus.INFEASIBLE))
+    assert m["torque_excess"] == 0.0
+    assert res.x.max() <= x_final  # never past the end
+    assert res.x[-1] == pytest.approx(x_final, abs=1e-9)
+    assert res.x_dot[-1] == 0.0
+    return m
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("factor", [1, 3, 10, 100])
+def test_paper_path_references_too_fast(paper, factor):
+    sc, (kp, kv) = paper
+    law = Linear(factor * 1.0, 2 * math.pi)  # the robot manages about 1 rad/s
+    res = simulate(sc.robot, sc.path, law, kp=kp, kv=kv, duration=8.0, guard=True)
+    m = _check_run(res, 2 * math.pi)
+    assert m["e_max"] <= 1.824e-4
+    if factor >= 3:
+        assert m["t_arrival"] <= 1.005 * 6.032
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("factor", [1, 3, 10, 100])
+def test_panda_path_references_too_fast(panda, factor):
+    sc, (kp, kv) = panda
+    law = Linear(factor * 0.8, 1.0)  # about 1.3 s at best: 0.8 /s is feasible-ish
+    res = simulate(sc.robot, sc.path, law, kp=kp, kv=kv, duration=2.5, guard=True)
+    m = _check_run(res, 1.0)
+    assert m["e_max"] < 5e-3
+
+
+@pytest.mark.integration
+def test_without_the_guard_the_paper_filter_is_trapped(paper):
+    """The issue's motivating case, r = 3 t: without look-ahead the state
+    passes the feasible velocity curve; the documented policy keeps every
+    number finite, and reports the infeasible steps."""
+    sc, (kp, kv) = paper
+    res = simulate(
+        sc.robot, sc.path, Linear(3.0, 2 * math.pi), kp=kp, kv=kv, duration=8.0
+    )
+    m = res.metrics
+    assert np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.tau_cmd))
+    assert m["infeasible_steps"] > 100
+    first = res.t[np.flatnonzero(res.status & int(FilterStatus.INFEASIBLE))[0]]
+    assert 1.7 < first < 1.9  # U- > 0 from about 1.81 s, as issue 6 says
+    assert m["e_max"] > 1e-2
