@@ -39,13 +39,14 @@ def panda():
 
 def test_braking_curve_of_a_straight_line_is_the_closed_form():
     """No gravity, no curvature: xdot_c^2 = 2 a (x_f - x), capped by the joint
-    velocities, with a the deceleration the weakest joint allows."""
+    velocities, with a the deceleration the weakest joint allows (friction,
+    which helps braking, is given no credit)."""
     robot = load_robot("prismatic_xy")
     path = Segment([0.0, -0.5], [0.6, 0.3])  # Gamma' = (0.6, 0.8)
     margin = 0.05
     guard = VelocityGuard(robot, path, margin=margin, grid=500)
     dg = np.array([0.6, 0.8])
-    tau = 15.0 * (1 - margin) - robot.damping * robot.velocity_limit
+    tau = 15.0 * (1 - margin)
     decel = (tau / (M * dg)).min()
     v_joint = (0.65 / dg).min()
     xs = np.linspace(0, 1, 101)

@@ -28,9 +28,12 @@ Margins, so that the online loop stays inside what the pre-pass promised:
 * the torque limits are shrunk by ``margin`` (a fraction, 2 % by default)
   to leave room for the feedback terms ``Kp e + Kv edot`` that the nominal
   dynamics leave out;
-* the viscous friction ``F Gamma' xdot`` (not linear in ``s``) is covered by
-  its largest value at the joint velocity limits, taken off both torque
-  limits;
+* the viscous friction ``f xdot = F Gamma' xdot`` is not linear in ``s``;
+  it is bounded by the tangent ``sqrt(s) <= (s + c) / (2 sqrt(c))``, exact
+  at ``s = c`` and above ``sqrt(s)`` everywhere else. Any ``c`` gives a
+  conservative pass; ``c`` is taken from the previous pass (the first one
+  without friction) until the profile stops changing, a few passes, so the
+  bound is tight where the profile lies;
 * between grid points ``s`` is interpolated linearly, exact for braking at
   a constant deceleration.
 """
@@ -50,6 +53,7 @@ from .robot import Robot
 __all__ = ["VelocityGuard"]
 
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_FRICTION_PASSES = 12  # at most; the profile settles in a few
 
 
 class VelocityGuard:
@@ -93,12 +97,26 @@ class VelocityGuard:
         self.xs = np.linspace(0.0, path.x_final, grid + 1)
         self._dx = path.x_final / grid
         a, b, g, s_vel = _path_dynamics(robot, path, self.xs)
-        friction = robot.damping * robot.velocity_limit
-        tau_hi = robot.torque_limit * (1.0 - margin) - friction
-        tau_lo = -tau_hi
-        self.s_min, self.s_max = _backward_pass(
-            a, b, g, s_vel, tau_lo, tau_hi, self._dx, end_velocity**2
-        )
+        tau = robot.torque_limit * (1.0 - margin)
+        f = robot.damping * path.sample(self.xs)[1]  # friction per unit xdot
+        f_up, f_dn = np.maximum(f, 0.0), np.minimum(f, 0.0)
+        args = (s_vel, -tau, tau, self._dx, end_velocity**2)
+        s_min, s_max = _backward_pass(a, b, b, g, g, *args)
+        for _ in range(_FRICTION_PASSES if np.any(f) else 0):
+            c = np.where(s_min <= s_max, s_max, 0.0)
+            root = np.sqrt(np.maximum(c, 1e-9 * max(float(c.max()), 1e-12)))[:, None]
+            previous = s_max
+            s_min, s_max = _backward_pass(
+                a,
+                b + f_dn / (2 * root),  # s-coefficient of the lower torque bound
+                b + f_up / (2 * root),  # of the upper one
+                g + f_dn * root / 2,
+                g + f_up * root / 2,
+                *args,
+            )
+            if np.allclose(s_max, previous, rtol=1e-4, atol=1e-12):
+                break
+        self.s_min, self.s_max = s_min, s_max
         bad = np.flatnonzero(self.s_min > self.s_max)
         if bad.size:
             i = int(bad[-1])
@@ -176,8 +194,13 @@ def _path_dynamics(robot: Robot, path: Path, xs: np.ndarray):
     return a, b, g, s_vel
 
 
-def _backward_pass(a, b, g, s_vel, tau_lo, tau_hi, dx, s_end):
-    """Controllable sets ``[s_min_i, s_max_i]``, from the path end backward."""
+def _backward_pass(a, b_lo, b_hi, g_lo, g_hi, s_vel, tau_lo, tau_hi, dx, s_end):
+    """Controllable sets ``[s_min_i, s_max_i]``, from the path end backward.
+
+    Joint ``j`` at grid point ``i`` must satisfy
+    ``a u + b_lo s + g_lo >= tau_lo`` and ``a u + b_hi s + g_hi <= tau_hi``
+    (the two sides differ by the friction bound).
+    """
     m, n = a.shape
     s_min = np.empty(m)
     s_max = np.empty(m)
@@ -185,40 +208,59 @@ def _backward_pass(a, b, g, s_vel, tau_lo, tau_hi, dx, s_end):
     tiny = 1e-12 * np.abs(a).max(axis=1)
     inv2dx = 1.0 / (2.0 * dx)
     for i in range(m - 2, -1, -1):
-        ai, bi, gi = a[i], b[i], g[i]
+        ai = a[i]
         act = np.abs(ai) > tiny[i]
-        # Joint j: tau_lo - g <= a u + b s <= tau_hi - g. With a != 0 it
-        # bounds u between two lines in s: u >= alpha + beta s, u <= gam + delta s.
-        lo_t = (np.where(ai > 0, tau_lo, tau_hi) - gi)[act] / ai[act]
-        hi_t = (np.where(ai > 0, tau_hi, tau_lo) - gi)[act] / ai[act]
-        slope = -bi[act] / ai[act]
+        pos = ai[act] > 0
+        aa = ai[act]
+        # Each torque side bounds u by a line in s: u >= alpha + beta s from
+        # one side, u <= gam + delta s from the other, by the sign of a.
+        lo_c = (tau_lo[act] - g_lo[i][act]) / aa  # from the lower torque bound
+        lo_s = -b_lo[i][act] / aa
+        hi_c = (tau_hi[act] - g_hi[i][act]) / aa  # from the upper torque bound
+        hi_s = -b_hi[i][act] / aa
+        alpha = np.where(pos, lo_c, hi_c)
+        beta = np.where(pos, lo_s, hi_s)
+        gam = np.where(pos, hi_c, lo_c)
+        delta = np.where(pos, hi_s, lo_s)
         # Reaching K_{i+1}: s_min' <= s + 2 dx u <= s_max'.
-        alpha = np.r_[lo_t, s_min[i + 1] * inv2dx]
-        beta = np.r_[slope, -inv2dx]
-        gam = np.r_[hi_t, s_max[i + 1] * inv2dx]
-        delta = np.r_[slope, -inv2dx]
+        alpha = np.r_[alpha, s_min[i + 1] * inv2dx]
+        beta = np.r_[beta, -inv2dx]
+        gam = np.r_[gam, s_max[i + 1] * inv2dx]
+        delta = np.r_[delta, -inv2dx]
         # alpha_k + beta_k s <= gam_l + delta_l s for every pair (k, l).
         c = beta[:, None] - delta[None, :]
         rhs = gam[None, :] - alpha[:, None]
         upper, lower = s_vel[i], 0.0
-        pos, neg, zero = c > 0, c < 0, c == 0
-        if pos.any():
-            upper = min(upper, float((rhs[pos] / c[pos]).min()))
-        if neg.any():
-            lower = max(lower, float((rhs[neg] / c[neg]).max()))
-        if np.any(rhs[zero] < 0):
+        up, dn, flat = c > 0, c < 0, c == 0
+        if up.any():
+            upper = min(upper, float((rhs[up] / c[up]).min()))
+        if dn.any():
+            lower = max(lower, float((rhs[dn] / c[dn]).max()))
+        if np.any(rhs[flat] < 0):
             upper, lower = -1.0, 0.0  # parallel and disjoint: empty
-        # Joints with a = 0 bound s directly: tau_lo - g <= b s <= tau_hi - g.
+        # Joints with a = 0 bound s directly.
         for j in np.flatnonzero(~act):
-            lo_s, hi_s = tau_lo[j] - gi[j], tau_hi[j] - gi[j]
-            if bi[j] > 0:
-                upper, lower = min(upper, hi_s / bi[j]), max(lower, lo_s / bi[j])
-            elif bi[j] < 0:
-                upper, lower = min(upper, lo_s / bi[j]), max(lower, hi_s / bi[j])
-            elif not lo_s <= 0.0 <= hi_s:
-                upper, lower = -1.0, 0.0
+            upper, lower = _s_only(
+                upper, lower, b_lo[i, j], tau_lo[j] - g_lo[i, j], ">="
+            )
+            upper, lower = _s_only(
+                upper, lower, b_hi[i, j], tau_hi[j] - g_hi[i, j], "<="
+            )
         s_min[i], s_max[i] = lower, upper
         if lower > upper:  # empty: nothing before it is controllable either
             s_min[: i + 1], s_max[: i + 1] = lower, upper
             break
     return s_min, s_max
+
+
+def _s_only(upper, lower, coef, rhs, sense):
+    """Tighten ``[lower, upper]`` by ``coef s >= rhs`` or ``coef s <= rhs``."""
+    if sense == ">=":
+        coef, rhs = -coef, -rhs  # now coef s <= rhs
+    if coef > 0:
+        upper = min(upper, rhs / coef)
+    elif coef < 0:
+        lower = max(lower, rhs / coef)
+    elif rhs < 0:
+        upper, lower = -1.0, 0.0
+    return upper, lower
