@@ -199,68 +199,86 @@ def _backward_pass(a, b_lo, b_hi, g_lo, g_hi, s_vel, tau_lo, tau_hi, dx, s_end):
 
     Joint ``j`` at grid point ``i`` must satisfy
     ``a u + b_lo s + g_lo >= tau_lo`` and ``a u + b_hi s + g_hi <= tau_hi``
-    (the two sides differ by the friction bound).
+    (the two sides differ by the friction bound). Each side bounds ``u`` by a
+    line in ``s``; ``s`` is admissible where every lower line lies below
+    every upper one. The pairs of joint lines do not depend on the recursion
+    and are settled for all grid points at once; only the pairs with the
+    lines of the next set ``K_{i+1}`` are left to the loop.
     """
     m, n = a.shape
-    s_min = np.empty(m)
-    s_max = np.empty(m)
-    s_min[-1] = s_max[-1] = min(s_end, s_vel[-1])
-    tiny = 1e-12 * np.abs(a).max(axis=1)
+    tiny = 1e-12 * np.abs(a).max(axis=1, keepdims=True)
+    act = np.abs(a) > tiny
+    safe = np.where(act, a, 1.0)
+    pos = a > 0
+    lo_c = (tau_lo - g_lo) / safe  # from the lower torque bound
+    lo_s = -b_lo / safe
+    hi_c = (tau_hi - g_hi) / safe  # from the upper torque bound
+    hi_s = -b_hi / safe
+    # u >= alpha + beta s (lower lines), u <= gam + delta s (upper lines);
+    # an inactive joint contributes nothing here (a line at -inf / +inf).
+    alpha = np.where(act, np.where(pos, lo_c, hi_c), -np.inf)
+    beta = np.where(act, np.where(pos, lo_s, hi_s), 0.0)
+    gam = np.where(act, np.where(pos, hi_c, lo_c), np.inf)
+    delta = np.where(act, np.where(pos, hi_s, lo_s), 0.0)
+    upper = s_vel.astype(float).copy()
+    lower = np.zeros(m)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = beta[:, :, None] - delta[:, None, :]
+        rhs = gam[:, None, :] - alpha[:, :, None]
+        ratio = rhs / c
+        live = np.isfinite(rhs)
+        upper = np.minimum(
+            upper, np.where((c > 0) & live, ratio, np.inf).min(axis=(1, 2))
+        )
+        lower = np.maximum(
+            lower, np.where((c < 0) & live, ratio, -np.inf).max(axis=(1, 2))
+        )
+        empty = np.any((c == 0) & live & (rhs < 0), axis=(1, 2))
+    # Joints with a = 0 bound s directly: b s within [tau_lo - g, tau_hi - g].
+    for i, j in zip(*np.nonzero(~act), strict=True):
+        for coef, bound, sense in (
+            (b_lo[i, j], tau_lo[j] - g_lo[i, j], -1.0),  # b_lo s >= bound
+            (b_hi[i, j], tau_hi[j] - g_hi[i, j], 1.0),  # b_hi s <= bound
+        ):
+            coef, bound = sense * coef, sense * bound  # now coef s <= bound
+            if coef > 0:
+                upper[i] = min(upper[i], bound / coef)
+            elif coef < 0:
+                lower[i] = max(lower[i], bound / coef)
+            elif bound < 0:
+                empty[i] = True
+    upper[empty] = -1.0
+    # The recursion: reach K_{i+1}, s_min' <= s + 2 dx u <= s_max'.
     inv2dx = 1.0 / (2.0 * dx)
+    c_lo = beta + inv2dx  # joint lower line against the next set's upper one
+    c_up = -inv2dx - delta  # the next set's lower line against joint upper ones
+    alpha_l, gam_l = alpha.tolist(), gam.tolist()
+    c_lo_l, c_up_l = c_lo.tolist(), c_up.tolist()
+    upper_l, lower_l = upper.tolist(), lower.tolist()
+    s_min = [0.0] * m
+    s_max = [0.0] * m
+    s_min[-1] = s_max[-1] = min(s_end, float(s_vel[-1]))
     for i in range(m - 2, -1, -1):
-        ai = a[i]
-        act = np.abs(ai) > tiny[i]
-        pos = ai[act] > 0
-        aa = ai[act]
-        # Each torque side bounds u by a line in s: u >= alpha + beta s from
-        # one side, u <= gam + delta s from the other, by the sign of a.
-        lo_c = (tau_lo[act] - g_lo[i][act]) / aa  # from the lower torque bound
-        lo_s = -b_lo[i][act] / aa
-        hi_c = (tau_hi[act] - g_hi[i][act]) / aa  # from the upper torque bound
-        hi_s = -b_hi[i][act] / aa
-        alpha = np.where(pos, lo_c, hi_c)
-        beta = np.where(pos, lo_s, hi_s)
-        gam = np.where(pos, hi_c, lo_c)
-        delta = np.where(pos, hi_s, lo_s)
-        # Reaching K_{i+1}: s_min' <= s + 2 dx u <= s_max'.
-        alpha = np.r_[alpha, s_min[i + 1] * inv2dx]
-        beta = np.r_[beta, -inv2dx]
-        gam = np.r_[gam, s_max[i + 1] * inv2dx]
-        delta = np.r_[delta, -inv2dx]
-        # alpha_k + beta_k s <= gam_l + delta_l s for every pair (k, l).
-        c = beta[:, None] - delta[None, :]
-        rhs = gam[None, :] - alpha[:, None]
-        upper, lower = s_vel[i], 0.0
-        up, dn, flat = c > 0, c < 0, c == 0
-        if up.any():
-            upper = min(upper, float((rhs[up] / c[up]).min()))
-        if dn.any():
-            lower = max(lower, float((rhs[dn] / c[dn]).max()))
-        if np.any(rhs[flat] < 0):
-            upper, lower = -1.0, 0.0  # parallel and disjoint: empty
-        # Joints with a = 0 bound s directly.
-        for j in np.flatnonzero(~act):
-            upper, lower = _s_only(
-                upper, lower, b_lo[i, j], tau_lo[j] - g_lo[i, j], ">="
-            )
-            upper, lower = _s_only(
-                upper, lower, b_hi[i, j], tau_hi[j] - g_hi[i, j], "<="
-            )
-        s_min[i], s_max[i] = lower, upper
-        if lower > upper:  # empty: nothing before it is controllable either
-            s_min[: i + 1], s_max[: i + 1] = lower, upper
+        hi, lo = upper_l[i], lower_l[i]
+        top, bottom = s_max[i + 1] * inv2dx, s_min[i + 1] * inv2dx
+        for k in range(n):
+            # (c s <= r) from: joint k's lower line under the next set's upper
+            # line, then the next set's lower line under joint k's upper line.
+            for c, r in (
+                (c_lo_l[i][k], top - alpha_l[i][k]),
+                (c_up_l[i][k], gam_l[i][k] - bottom),
+            ):
+                if r == math.inf:
+                    continue
+                if c > 0.0:
+                    hi = min(hi, r / c)
+                elif c < 0.0:
+                    lo = max(lo, r / c)
+                elif r < 0.0:
+                    hi = -1.0
+        s_min[i], s_max[i] = lo, hi
+        if lo > hi:  # empty: nothing before it is controllable either
+            s_min[: i + 1] = [lo] * (i + 1)
+            s_max[: i + 1] = [hi] * (i + 1)
             break
-    return s_min, s_max
-
-
-def _s_only(upper, lower, coef, rhs, sense):
-    """Tighten ``[lower, upper]`` by ``coef s >= rhs`` or ``coef s <= rhs``."""
-    if sense == ">=":
-        coef, rhs = -coef, -rhs  # now coef s <= rhs
-    if coef > 0:
-        upper = min(upper, rhs / coef)
-    elif coef < 0:
-        lower = max(lower, rhs / coef)
-    elif rhs < 0:
-        upper, lower = -1.0, 0.0
-    return upper, lower
+    return np.array(s_min), np.array(s_max)
