@@ -95,7 +95,7 @@ def test_error_gives_file_and_line(tmp_path):
 @pytest.mark.parametrize(
     "mutate, match",
     [
-        (lambda d: d.pop("robot"), "robot: missing"),
+        (lambda d: d.pop("robot"), "robot: give either .robot."),
         (lambda d: d["path"].pop("type"), "path.type: missing"),
         (lambda d: d["path"].update(type="elipse"), "did you mean 'ellipse'"),
         (

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from trajscale import PathError
-from trajscale.path import PATH_TYPES, Ellipse, Segment, Spline
+from trajscale.path import JOINT_PATH_TYPES, Ellipse, Segment, Spline
 
 PATHS = {
     "ellipse": Ellipse([0.4, 0.0], [-0.4, 0.0], [0.0, 0.8]),
@@ -18,7 +18,7 @@ PATHS = {
 
 
 def test_every_registered_type_is_covered():
-    assert set(PATHS) == set(PATH_TYPES)
+    assert set(PATHS) == set(JOINT_PATH_TYPES)
 
 
 @pytest.mark.parametrize("name", PATHS)

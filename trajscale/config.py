@@ -32,15 +32,20 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import yaml
 
+from .cartesian import CARTESIAN_PATH_TYPES
 from .exceptions import ConfigError, TrajscaleError
-from .path import PATH_TYPES, Path
+from .path import JOINT_PATH_TYPES, Path
 from .plant import MeasurementNoise
 from .timelaw import TIME_LAW_TYPES, TimeLaw
 
 __all__ = ["Config", "Scenario", "load_config"]
 
+
+#: YAML ``path.type`` names: joint-space and Cartesian paths.
+PATH_TYPES = {**JOINT_PATH_TYPES, **CARTESIAN_PATH_TYPES}
 
 # --------------------------------------------------------------------------
 # Safe numbers: arithmetic on literals, pi and e.
@@ -98,23 +103,35 @@ def _eval_node(node: ast.AST) -> float:
 
 @dataclass(frozen=True)
 class RobotConfig:
-    """``robot:`` section.
+    """``robot:`` section, or one entry of ``robots:``.
 
     ``urdf`` is a file, a name in ``robots/``, or an example-robot-data name.
+    An entry of ``robots:`` also has a ``name``, a ``base`` placement
+    ``{xyz: [m], rpy: [rad]}`` in the world, its own ``path``, and may have
+    its own ``kp`` and ``kv``.
     """
 
     urdf: str
     end_effector: str | None = None
     limits: Mapping[str, Any] = field(default_factory=dict)
     locked_joints: Mapping[str, float] = field(default_factory=dict)
+    name: str = ""
+    base: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    path: Mapping[str, Any] | None = None
+    kp: tuple[float, ...] | None = None
+    kv: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """``controller:`` section: gains and the control period [s]."""
+    """``controller:`` section: gains and the control period [s].
 
-    kp: tuple[float, ...]
-    kv: tuple[float, ...]
+    ``kp`` [N/m or N m/rad] and ``kv`` [N s/m or N m s/rad]: one number for
+    every joint, or one per joint (of every robot, in order).
+    """
+
+    kp: tuple[float, ...] | None
+    kv: tuple[float, ...] | None
     period: float = 1e-3
 
 
@@ -144,19 +161,36 @@ class FilterConfig:
 
 @dataclass(frozen=True)
 class Scenario:
-    """The objects a config builds: robot, path and time-law."""
+    """The objects a config builds.
+
+    Attributes:
+        robot: The robot (several robots joined into one, for ``robots:``).
+        path: The path (the robots' paths stacked, for ``robots:``).
+        time_law: The reference ``r(t)``.
+        kp: Proportional gains per joint [N/m or N m/rad].
+        kv: Derivative gains per joint [N s/m or N m s/rad].
+    """
 
     robot: Any
     path: Path
     time_law: TimeLaw
+    kp: tuple[float, ...]
+    kv: tuple[float, ...]
 
 
 @dataclass(frozen=True)
 class Config:
-    """A validated run configuration (see the module docstring)."""
+    """A validated run configuration (see the module docstring).
 
-    robot: RobotConfig
-    path: Mapping[str, Any]
+    Attributes:
+        robots: The robot, or the robots scaled together on one path
+            parameter (``robots:`` in YAML).
+        path: The path of a single robot (``None`` with ``robots:``, where
+            each robot has its own).
+    """
+
+    robots: tuple[RobotConfig, ...]
+    path: Mapping[str, Any] | None
     time_law: Mapping[str, Any]
     controller: ControllerConfig
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
@@ -165,6 +199,11 @@ class Config:
     description: str = ""
     source: str | None = None
     lines: Mapping[str, int] = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def robot(self) -> RobotConfig:
+        """The (first) robot."""
+        return self.robots[0]
 
     @classmethod
     def from_dict(cls, data: Any, source: str | None = None, lines=None) -> Config:
@@ -176,48 +215,114 @@ class Config:
         return _Parser(source, lines or {}).config(data)
 
     def build(self) -> Scenario:
-        """Load the robot, build the path and time-law, check them together.
+        """Load the robots, build the paths and time-law, check them together.
 
         Raises:
             TrajscaleError: A robot, path or time-law problem, with the key
                 and the config file's line where known.
         """
-        from .robot import load_robot
-
-        base = os.path.dirname(self.source) if self.source else None
         try:
-            robot = load_robot(
-                self.robot.urdf,
-                limits=self.robot.limits,
-                locked_joints=self.robot.locked_joints,
-                end_effector=self.robot.end_effector,
-                base_dir=base,
+            time_law = _build(TIME_LAW_TYPES, self.time_law)
+            robot, path, kp, kv = (
+                self._single() if self.path is not None else self._members()
             )
-            path = _build(PATH_TYPES, self.path, "path", robot=robot)
-            time_law = _build(TIME_LAW_TYPES, self.time_law, "time_law")
-            self._check_together(robot, path, time_law)
+            self._check_end(path, time_law)
         except TrajscaleError as exc:
             raise self._located(exc) from exc
-        return Scenario(robot=robot, path=path, time_law=time_law)
+        return Scenario(robot=robot, path=path, time_law=time_law, kp=kp, kv=kv)
 
-    def _check_together(self, robot, path: Path, time_law: TimeLaw) -> None:
-        n = robot.n
-        if path.n != n:
-            raise ConfigError(
-                f"the path has {path.n} joints, robot '{robot.name}' has {n}",
-                key="path",
-                hint=f"give {n} values in every path vector, in the order "
-                + ", ".join(robot.joint_names),
+    def _member(self, spec: RobotConfig, path_spec, prefix: str, base):
+        """Robot and path of one robot; error keys prefixed with ``prefix``."""
+        from .robot import load_robot
+
+        folder = os.path.dirname(self.source) if self.source else None
+        try:
+            robot = load_robot(
+                spec.urdf,
+                limits=spec.limits,
+                locked_joints=spec.locked_joints,
+                end_effector=spec.end_effector,
+                base_dir=folder,
             )
-        for name in ("kp", "kv"):
-            gains = getattr(self.controller, name)
-            if len(gains) not in (1, n):
+            path = _build(PATH_TYPES, path_spec, robot=robot, base=base)
+            n = robot.n
+            if path.n != n:
                 raise ConfigError(
-                    f"{len(gains)} gains for a robot with {n} joints",
-                    key=f"controller.{name}",
-                    hint=f"give one number or {n}",
+                    f"the path has {path.n} joints, robot '{robot.name}' has {n}",
+                    key="path",
+                    hint=f"give {n} values in every path vector, in the order "
+                    + ", ".join(robot.joint_names),
                 )
-        path.check_limits(robot.position_lower, robot.position_upper, robot.joint_names)
+            path.check_limits(
+                robot.position_lower, robot.position_upper, robot.joint_names
+            )
+        except TrajscaleError as exc:
+            raise _rekeyed(exc, prefix) from exc
+        return robot, path
+
+    def _single(self):
+        robot, path = self._member(self.robot, self.path, "", None)
+        return robot, path, *self._resolve_gains([robot.n])
+
+    def _members(self):
+        """The robots of ``robots:``, joined into one, with their paths stacked."""
+        from .path import Stacked
+        from .robot import combine_robots
+
+        members, paths, bases = [], [], []
+        for i, spec in enumerate(self.robots):
+            base = _placement(spec.base)
+            robot, path = self._member(spec, spec.path, f"robots[{i}].", base)
+            members.append(robot)
+            paths.append(path)
+            bases.append(base)
+        names = [spec.name for spec in self.robots]
+        robot = combine_robots(members, names, bases)
+        return robot, Stacked(paths), *self._resolve_gains([m.n for m in members])
+
+    def _resolve_gains(self, sizes: list[int]) -> tuple[tuple[float, ...], ...]:
+        """``(kp, kv)`` for all joints, broadcast.
+
+        Each robot's own gains, else the controller's (one number, or one
+        per joint of all robots).
+        """
+        total = sum(sizes)
+        out = []
+        for name in ("kp", "kv"):
+            top = getattr(self.controller, name)
+            gains: list[float] = []
+            offset = 0
+            for i, n in enumerate(sizes):
+                own = getattr(self.robots[i], name)
+                if own is not None:
+                    key, g = f"robots[{i}].{name}", own
+                elif top is not None:
+                    key = f"controller.{name}"
+                    g = top[offset : offset + n] if len(top) == total > 1 else top
+                else:
+                    raise ConfigError(
+                        "missing",
+                        key=f"controller.{name}",
+                        hint=f"give {name} in 'controller' or for every robot",
+                    )
+                if len(g) == 1:
+                    gains += list(g) * n
+                elif len(g) == n:
+                    gains += list(g)
+                else:
+                    want = f"one number or {n}" + (
+                        f" (or {total} for all robots)" if len(sizes) > 1 else ""
+                    )
+                    raise ConfigError(
+                        f"{len(g)} gains for a robot with {n} joints",
+                        key=key,
+                        hint=f"give {want}",
+                    )
+                offset += n
+            out.append(tuple(gains))
+        return tuple(out)
+
+    def _check_end(self, path: Path, time_law: TimeLaw) -> None:
         x_end = time_law.x_final
         if abs(x_end - path.x_final) > 1e-9 * max(1.0, path.x_final):
             raise ConfigError(
@@ -236,12 +341,34 @@ class Config:
         )
 
     def gains(self, n: int) -> tuple[list[float], list[float]]:
-        """``(kp, kv)`` broadcast to ``n`` joints."""
-        kp, kv = self.controller.kp, self.controller.kv
-        return (
-            list(kp) * n if len(kp) == 1 else list(kp),
-            list(kv) * n if len(kv) == 1 else list(kv),
-        )
+        """``(kp, kv)`` of a single robot with ``n`` joints, broadcast.
+
+        For several robots use the ``kp`` and ``kv`` of :meth:`build`.
+        """
+        kp, kv = self._resolve_gains([n])
+        return list(kp), list(kv)
+
+
+def _rekeyed(exc: TrajscaleError, prefix: str) -> TrajscaleError:
+    """``exc`` with its key moved under ``prefix`` (``robots[1].``)."""
+    if not prefix or exc.source is not None:
+        return exc
+    key = (
+        prefix + (exc.key or "").removeprefix("robot.")
+        if exc.key
+        else prefix.rstrip(".")
+    )
+    return type(exc)(exc.message, key=key, hint=exc.hint)
+
+
+def _placement(base) -> Any:
+    """``pinocchio.SE3`` of a ``base: {xyz, rpy}`` (identity if ``None``)."""
+    import pinocchio as pin
+
+    if base is None:
+        return pin.SE3.Identity()
+    xyz, rpy = base
+    return pin.SE3(pin.rpy.rpyToMatrix(*rpy), np.asarray(xyz, dtype=float))
 
 
 def _line_of(lines: Mapping[str, int], key: str | None) -> int | None:
@@ -254,14 +381,19 @@ def _line_of(lines: Mapping[str, int], key: str | None) -> int | None:
     return None
 
 
-def _build(registry: Mapping[str, type], spec: Mapping[str, Any], section: str, **ctx):
-    kind = spec["type"]
-    cls = registry[kind]
+def _build(registry: Mapping[str, type], spec: Mapping[str, Any], **context):
+    """An instance of ``registry[spec["type"]]`` from the other keys of ``spec``.
+
+    Classes with a ``from_config`` get the ``context`` they ask for (the
+    robot, its base placement).
+    """
+    cls = registry[spec["type"]]
     params = {k: v for k, v in spec.items() if k != "type"}
     factory = getattr(cls, "from_config", None)
-    if factory is not None:
-        return factory(**params, **ctx)
-    return cls(**params)
+    if factory is None:
+        return cls(**params)
+    accepted = inspect.signature(factory).parameters
+    return factory(**params, **{k: v for k, v in context.items() if k in accepted})
 
 
 def load_config(path: str | os.PathLike) -> Config:
@@ -402,17 +534,39 @@ class _Parser:
             return [self.deep_numbers(v, f"{key}[{i}]") for i, v in enumerate(value)]
         if isinstance(value, Mapping):
             return {k: self.deep_numbers(v, f"{key}.{k}") for k, v in value.items()}
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value  # counts stay integers (samples, turns)
         return self.number(value, key)
 
     # ---- sections
 
     def config(self, data) -> Config:
-        top = {"name", "description", "robot", "path", "time_law", "controller",
-               "simulation", "filter"}  # fmt: skip
-        data = self.mapping(data, "", top, {"robot", "path", "time_law", "controller"})
+        top = {"name", "description", "robot", "robots", "path", "time_law",
+               "controller", "simulation", "filter"}  # fmt: skip
+        data = self.mapping(data, "", top, {"time_law", "controller"})
+        if ("robot" in data) == ("robots" in data):
+            raise self.error(
+                "robot",
+                "give either 'robot' (with a top-level 'path') or 'robots' "
+                "(a list, each with its own 'path')",
+            )
+        if "robot" in data:
+            if "path" not in data:
+                raise self.error("path", "missing", hint="add a 'path' section")
+            robots = (self.robot(data["robot"], "robot"),)
+            path = self.typed(data["path"], "path", PATH_TYPES)
+        else:
+            if "path" in data:
+                raise self.error(
+                    "path",
+                    "with 'robots', each robot has its own path",
+                    hint="move the path into the entries of 'robots'",
+                )
+            robots = self.robots(data["robots"])
+            path = None
         return Config(
-            robot=self.robot(data["robot"]),
-            path=self.typed(data["path"], "path", PATH_TYPES),
+            robots=robots,
+            path=path,
             time_law=self.typed(data["time_law"], "time_law", TIME_LAW_TYPES),
             controller=self.controller(data["controller"]),
             simulation=self.simulation(data.get("simulation", {})),
@@ -423,26 +577,38 @@ class _Parser:
             lines=dict(self.lines),
         )
 
-    def robot(self, value) -> RobotConfig:
+    def robots(self, value) -> tuple[RobotConfig, ...]:
+        if not isinstance(value, list) or not value:
+            raise self.error("robots", f"expected a list of robots, got {_kind(value)}")
+        out = tuple(
+            self.robot(v, f"robots[{i}]", member=True) for i, v in enumerate(value)
+        )
+        names = [r.name for r in out]
+        for i, name in enumerate(names):
+            if name in names[:i]:
+                raise self.error(f"robots[{i}].name", f"'{name}' is used twice")
+        return out
+
+    def robot(self, value, key: str, member: bool = False) -> RobotConfig:
         from .robot import LIMIT_KEYS
 
-        value = self.mapping(
-            value,
-            "robot",
-            {"urdf", "end_effector", "limits", "locked_joints"},
-            {"urdf"},
-        )
+        allowed = {"urdf", "end_effector", "limits", "locked_joints"}
+        required = {"urdf"}
+        if member:
+            allowed |= {"name", "base", "path", "kp", "kv"}
+            required |= {"name", "path"}
+        value = self.mapping(value, key, allowed, required)
         limits = {}
         if "limits" in value:
-            lim = self.mapping(value["limits"], "robot.limits", set(LIMIT_KEYS))
+            lim = self.mapping(value["limits"], f"{key}.limits", set(LIMIT_KEYS))
             for k, v in lim.items():
-                key = f"robot.limits.{k}"
+                lkey = f"{key}.limits.{k}"
                 if k in ("position_lower", "position_upper"):
-                    nums = self.numbers(v, key, finite=False)
+                    nums = self.numbers(v, lkey, finite=False)
                 elif k == "damping":
-                    nums = self.numbers(v, key, nonnegative=True)
+                    nums = self.numbers(v, lkey, nonnegative=True)
                 else:
-                    nums = self.numbers(v, key, positive=True)
+                    nums = self.numbers(v, lkey, positive=True)
                 limits[k] = (
                     nums[0]
                     if len(nums) == 1 and not isinstance(v, list)
@@ -453,19 +619,40 @@ class _Parser:
             lj = value["locked_joints"]
             if not isinstance(lj, Mapping):
                 raise self.error(
-                    "robot.locked_joints",
+                    f"{key}.locked_joints",
                     f"expected a mapping joint: position, got {_kind(lj)}",
                 )
             for k, v in lj.items():
-                locked[str(k)] = self.number(v, f"robot.locked_joints.{k}")
+                locked[str(k)] = self.number(v, f"{key}.locked_joints.{k}")
+        extra: dict[str, Any] = {}
+        if member:
+            extra["name"] = self.string(value["name"], f"{key}.name")
+            if "/" in extra["name"]:
+                raise self.error(f"{key}.name", "must not contain '/'")
+            extra["path"] = self.typed(value["path"], f"{key}.path", PATH_TYPES)
+            if "base" in value:
+                base = self.mapping(value["base"], f"{key}.base", {"xyz", "rpy"})
+                extra["base"] = tuple(
+                    self.vector3(base.get(k, [0.0, 0.0, 0.0]), f"{key}.base.{k}")
+                    for k in ("xyz", "rpy")
+                )
+            for g in ("kp", "kv"):
+                if g in value:
+                    extra[g] = self.numbers(value[g], f"{key}.{g}", nonnegative=True)
         return RobotConfig(
-            urdf=self.string(value["urdf"], "robot.urdf"),
-            end_effector=self.string(value["end_effector"], "robot.end_effector")
+            urdf=self.string(value["urdf"], f"{key}.urdf"),
+            end_effector=self.string(value["end_effector"], f"{key}.end_effector")
             if "end_effector" in value
             else None,
             limits=limits,
             locked_joints=locked,
+            **extra,
         )
+
+    def vector3(self, value, key: str) -> tuple[float, float, float]:
+        if not isinstance(value, list) or len(value) != 3:
+            raise self.error(key, f"expected a list of 3 numbers, got {value!r}")
+        return tuple(self.number(v, f"{key}[{i}]") for i, v in enumerate(value))
 
     def typed(self, value, key: str, registry: Mapping[str, type]) -> dict[str, Any]:
         """A ``type:``-tagged section whose keys are the class's parameters."""
@@ -500,10 +687,15 @@ class _Parser:
         return out
 
     def controller(self, value) -> ControllerConfig:
-        value = self.mapping(value, "controller", {"kp", "kv", "period"}, {"kp", "kv"})
+        value = self.mapping(value, "controller", {"kp", "kv", "period"})
+        gains = {
+            g: self.numbers(value[g], f"controller.{g}", nonnegative=True)
+            if g in value
+            else None
+            for g in ("kp", "kv")
+        }
         return ControllerConfig(
-            kp=self.numbers(value["kp"], "controller.kp", nonnegative=True),
-            kv=self.numbers(value["kv"], "controller.kv", nonnegative=True),
+            **gains,
             period=self.number(
                 value.get("period", 1e-3), "controller.period", positive=True
             ),
@@ -590,7 +782,7 @@ class _Parser:
 
 
 #: Parameters of path and time-law classes that are not numbers.
-_TEXT_PARAMS = {"frame"}
+_TEXT_PARAMS = {"frame", "orientation"}
 
 
 def _parameters(cls) -> dict[str, bool]:
@@ -600,7 +792,7 @@ def _parameters(cls) -> dict[str, bool]:
     return {
         name: p.default is not inspect.Parameter.empty
         for name, p in sig.parameters.items()
-        if name not in ("self", "cls", "robot")
+        if name not in ("self", "cls", "robot", "base")
         and p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)
     }
 

@@ -7,7 +7,8 @@ Every path extends smoothly a little beyond its ends (the paper's run
 overshoots ``x_final`` slightly); only ``[0, x_final]`` is checked against the
 joint position limits.
 
-New path types are one class here plus a name in :data:`PATH_TYPES`.
+New path types are one class here plus a name in :data:`JOINT_PATH_TYPES`
+(Cartesian ones live in :mod:`trajscale.cartesian`).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 
 from .exceptions import PathError
 
-__all__ = ["Ellipse", "PATH_TYPES", "Path", "Segment", "Spline"]
+__all__ = ["Ellipse", "JOINT_PATH_TYPES", "Path", "Segment", "Spline", "Stacked"]
 
 
 class Path(abc.ABC):
@@ -303,8 +304,46 @@ def _natural_cubic(knots: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return np.stack([c0, c1, c2, c3], axis=1)
 
 
-#: YAML ``path.type`` names and the classes they build.
-PATH_TYPES: dict[str, type[Path]] = {
+class Stacked(Path):
+    """Several paths on one parameter: ``Gamma = [Gamma_1; Gamma_2; ...]``.
+
+    The path of several robots scaled together (see
+    :func:`trajscale.robot.combine_robots`): every part must run over the
+    same ``[0, x_final]``.
+
+    Args:
+        parts: The paths, in the order of the robots' joints.
+    """
+
+    def __init__(self, parts):
+        self.parts = list(parts)
+        if not self.parts:
+            raise PathError("no paths to stack", key="robots")
+        self.x_final = self.parts[0].x_final
+        for i, part in enumerate(self.parts):
+            if abs(part.x_final - self.x_final) > 1e-9 * max(1.0, self.x_final):
+                raise PathError(
+                    f"the path of robot {i} ends at x = {part.x_final:.6g}, "
+                    f"the first one at {self.x_final:.6g}",
+                    key=f"robots[{i}].path",
+                    hint="robots scaled together share one path parameter: give "
+                    "their paths the same x_final",
+                )
+        self.n = sum(part.n for part in self.parts)
+
+    def evaluate(self, x):
+        rows = [part.evaluate(x) for part in self.parts]
+        return tuple(np.concatenate([row[i] for row in rows]) for i in range(3))
+
+    def sample(self, xs):
+        rows = [part.sample(xs) for part in self.parts]
+        return tuple(np.hstack([row[i] for row in rows]) for i in range(3))
+
+
+#: YAML ``path.type`` names of the joint-space paths and the classes they build
+#: (:mod:`trajscale.cartesian` adds the Cartesian ones, see
+#: ``trajscale.config.PATH_TYPES``).
+JOINT_PATH_TYPES: dict[str, type[Path]] = {
     "ellipse": Ellipse,
     "segment": Segment,
     "spline": Spline,

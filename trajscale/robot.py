@@ -517,3 +517,101 @@ def _check_limits(values, joint_names, name, overrides) -> None:
             f"and upper {hi.tolist()}",
             key="robot.limits.position_lower",
         )
+
+
+# --------------------------------------------------------------------------
+# Several robots as one
+
+
+def combine_robots(
+    members: Sequence[Robot],
+    names: Sequence[str],
+    bases: Sequence[pin.SE3] | None = None,
+) -> Robot:
+    """Several robots in one scene, as one robot with all their joints.
+
+    The models are joined under a common world with Pinocchio's
+    ``appendModel``, each at its base placement, with every joint, frame and
+    geometry name prefixed by ``"<name>/"``. The joined model's dynamics is
+    block-diagonal: each arm moves exactly as alone. Scaling one path per
+    arm with a shared path parameter then bounds ``x`` by every joint of
+    every arm, so all stay on their paths together.
+
+    Args:
+        members: The robots, each loaded on its own.
+        names: A distinct short name per robot (``"left"``, ``"right"``).
+        bases: Placement of each robot's base in the world (default: all at
+            the origin).
+
+    Returns:
+        A :class:`Robot` whose joints are the members' in order, whose limits
+        are theirs concatenated and whose ``tool_frames`` are their tools.
+    """
+    if len(set(names)) != len(names) or not all(names):
+        raise RobotModelError(
+            f"robot names must be distinct and non-empty, got {list(names)}",
+            key="robots",
+        )
+    bases = list(bases) if bases is not None else [pin.SE3.Identity()] * len(members)
+    model = pin.Model()
+    for robot, name, base in zip(members, names, bases, strict=True):
+        model = pin.appendModel(model, _prefixed(robot.model, name), 0, base)
+
+    def build_visual() -> pin.GeometryModel:
+        joined_model, joined_geom = pin.Model(), pin.GeometryModel()
+        for robot, name, base in zip(members, names, bases, strict=True):
+            joined_model, joined_geom = pin.appendModel(
+                joined_model,
+                _prefixed(robot.model, name),
+                joined_geom,
+                _prefixed_geometry(robot.visual_model(), name),
+                0,
+                base,
+            )
+        return joined_geom
+
+    def cat(attr: str) -> np.ndarray:
+        return np.concatenate([getattr(r, attr) for r in members])
+
+    return Robot(
+        model=model,
+        name="+".join(names),
+        source=", ".join(r.source for r in members),
+        urdf_path=None,
+        package_dirs=[d for r in members for d in r.package_dirs],
+        torque_limit=cat("torque_limit"),
+        velocity_limit=cat("velocity_limit"),
+        position_lower=cat("position_lower"),
+        position_upper=cat("position_upper"),
+        damping=cat("damping"),
+        joint_names=[
+            f"{n}/{j}"
+            for r, n in zip(members, names, strict=True)
+            for j in r.joint_names
+        ],
+        default_frame=f"{names[0]}/{members[0].default_frame}",
+        tool_frames=[
+            f"{n}/{f}"
+            for r, n in zip(members, names, strict=True)
+            for f in r.tool_frames
+        ],
+        _visual_builder=build_visual,
+    )
+
+
+def _prefixed(model: pin.Model, prefix: str) -> pin.Model:
+    out = model.copy()
+    for i in range(1, out.njoints):
+        out.names[i] = f"{prefix}/{out.names[i]}"
+    for i in range(len(out.frames)):
+        frame = out.frames[i]
+        frame.name = f"{prefix}/{frame.name}"
+        out.frames[i] = frame
+    return out
+
+
+def _prefixed_geometry(geom: pin.GeometryModel, prefix: str) -> pin.GeometryModel:
+    out = geom.copy()
+    for obj in out.geometryObjects:
+        obj.name = f"{prefix}/{obj.name}"
+    return out

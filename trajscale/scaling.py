@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from .bounds import BoundsEstimator
 from .control import path_torque
@@ -408,7 +409,11 @@ def compute_metrics(res: ScalingResult, x_end: float | None = None) -> dict[str,
     INFEASIBLE); ``tracking_lost_at`` / ``tracking_regained_at`` [s], the
     instants ``|x - r|`` crosses :data:`TRACKING_TOLERANCE`;
     ``t_arrival`` [s], the first instant ``x`` reaches the path end (None if
-    never); ``us_per_period``, wall time per control period [us].
+    never); ``us_per_period``, wall time per control period [us];
+    ``e_tool_max`` [m], the largest distance between the desired and the
+    actual position of a tool frame (``robot.tool_frames``);
+    ``infeasible_intervals`` [s], the ``[start, end]`` of each stretch of
+    infeasible steps.
     """
     robot = res.robot
     tau_max = robot.torque_limit
@@ -423,6 +428,7 @@ def compute_metrics(res: ScalingResult, x_end: float | None = None) -> dict[str,
     x_f = res.path.x_final
     arrived = np.flatnonzero(res.x >= x_f - 1e-9 * max(1.0, x_f))
     steps = res.t.size
+    infeasible = (res.status & int(FilterStatus.INFEASIBLE)) != 0
     return {
         "e_max": float(err.max()),
         "t_end": float(res.t[-1] + (res.t[1] - res.t[0] if steps > 1 else 0.0)),
@@ -431,14 +437,39 @@ def compute_metrics(res: ScalingResult, x_end: float | None = None) -> dict[str,
         "torque_usage": float((np.abs(res.tau_cmd) / tau_max).max()),
         "velocity_excess": float(max(0.0, excess_vel.max())),
         "saturated_steps": int(np.count_nonzero(np.any(excess_tau > 0.0, axis=1))),
-        "infeasible_steps": int(
-            np.count_nonzero(res.status & int(FilterStatus.INFEASIBLE))
-        ),
+        "infeasible_steps": int(np.count_nonzero(infeasible)),
+        "infeasible_intervals": _intervals(res.t, infeasible),
+        "e_tool_max": _tool_error(robot, res.q_d, res.q),
         "tracking_lost_at": lost_at,
         "tracking_regained_at": regained_at,
         "t_arrival": float(res.t[arrived[0]]) if arrived.size else None,
         "us_per_period": 1e6 * res.wall_time / max(1, steps),
     }
+
+
+def _intervals(t: np.ndarray, mask: np.ndarray) -> list[list[float]]:
+    """``[start, end]`` times of the runs of ``True`` in ``mask``."""
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    return [
+        [float(t[a]), float(t[b - 1])]
+        for a, b in zip(edges[::2], edges[1::2], strict=True)
+    ]
+
+
+def _tool_error(robot: Robot, q_d: np.ndarray, q: np.ndarray) -> float | None:
+    """Largest distance [m] between desired and actual tool positions."""
+    if not robot.tool_frames:
+        return None
+    model, data = robot.model, robot.new_data()
+    frames = [robot.frame_id(f) for f in robot.tool_frames]
+    worst = 0.0
+    for qd_k, q_k in zip(q_d, q, strict=True):
+        pin.framesForwardKinematics(model, data, qd_k)
+        wanted = [data.oMf[f].translation.copy() for f in frames]
+        pin.framesForwardKinematics(model, data, q_k)
+        for f, p in zip(frames, wanted, strict=True):
+            worst = max(worst, float(np.linalg.norm(data.oMf[f].translation - p)))
+    return worst
 
 
 def scale_trajectory(
@@ -466,8 +497,8 @@ def scale_trajectory(
         scenario.robot,
         scenario.path,
         scenario.time_law,
-        kp=cfg.controller.kp,
-        kv=cfg.controller.kv,
+        kp=scenario.kp,
+        kv=scenario.kv,
         period=cfg.controller.period,
         duration=cfg.simulation.duration,
         max_step=cfg.simulation.max_step,

@@ -1,0 +1,36 @@
+# A vertical double pendulum (example-robot-data) swung up from hanging, with
+# small motors: gravity alone takes up to 0.75 N m of joint 1's 1.2 N m, so
+# the bounds on the path acceleration are strongly asymmetric and change
+# with the posture (lifting is slow, lowering fast). The time-law asks for
+# the whole swing in under a second.
+name: double_pendulum
+description: Vertical double pendulum, gravity-dominated bounds.
+
+robot:
+  urdf: double_pendulum
+  limits:
+    torque_limit: [1.2, 0.5]    # [N m]: gravity takes up to 0.75 and 0.33
+    velocity_limit: 8.0         # [rad/s]
+
+path:
+  type: spline
+  waypoints:                    # [rad], from hanging straight down
+    - [0.0, 0.0]
+    - [1.2, 0.6]
+    - [2.2, -0.4]
+  x_final: 1.0
+
+time_law:
+  type: trapezoidal
+  x_final: 1.0
+  v_max: 2.0                    # [1/s]
+  a_max: 10.0                   # [1/s^2]
+
+controller:
+  kp: [20, 10]                  # [N m/rad]
+  kv: [1.0, 0.5]                # [N m s/rad]
+  period: 1.0e-3
+
+simulation:
+  duration: 4.0
+  noise: {q: 1.0e-3, q_dot: 1.0e-2, seed: 5}
