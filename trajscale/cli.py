@@ -45,6 +45,18 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--noise", action="store_true", help="add the config's noise")
     run.add_argument("--json", metavar="FILE", help="write the metrics as JSON")
     run.add_argument("--out", metavar="DIR", help="write the time series (npz, csv)")
+    run.add_argument(
+        "--html",
+        metavar="FILE",
+        help="write a meshcat replay (one offline HTML file); with the filter on, "
+        "the unscaled comparison is also run and shown beside it",
+    )
+    run.add_argument(
+        "--plots",
+        metavar="DIR",
+        help="write PNG figures (path, torques, velocities, xdot, xddot, x vs r) "
+        "of the run, and of the comparison run if --html made one",
+    )
     run.add_argument("--debug", action="store_true", help="show tracebacks")
     sub.add_parser("robots", help="list the robots known by name")
     return p
@@ -80,6 +92,7 @@ def _run(args) -> int:
 
     cfg = load_config(args.config)
     use_filter = cfg.filter.enabled and not args.no_filter
+    _check_viz(args)  # a missing package fails before the simulation, not after
     bar = _ProgressBar(sys.stderr)
     result = scale_trajectory(
         cfg, use_filter=use_filter, noise=args.noise, progress=bar
@@ -96,7 +109,39 @@ def _run(args) -> int:
         _write(args.json, json.dumps(_jsonable(m), indent=2) + "\n")
     if args.out:
         _write_series(args.out, result)
+    if args.html or args.plots:
+        _write_viz(args, cfg, label, result, use_filter)
     return 0
+
+
+def _check_viz(args) -> None:
+    if args.html:
+        from .viz.replay import import_meshcat
+
+        import_meshcat()
+    if args.plots:
+        from .viz.plots import import_matplotlib
+
+        import_matplotlib()
+
+
+def _write_viz(args, cfg, label: str, result, use_filter: bool) -> None:
+    """The replay (with the unscaled comparison run) and the figures."""
+    from .scaling import scale_trajectory
+    from .viz import write_figures, write_replay
+
+    runs = [result]
+    if args.html and use_filter:
+        bar = _ProgressBar(sys.stderr)
+        runs.append(
+            scale_trajectory(cfg, use_filter=False, noise=args.noise, progress=bar)
+        )
+        bar.close()
+    title = f"{label} ({result.robot.name})" + (", with noise" if args.noise else "")
+    if args.html:
+        write_replay(runs, args.html, title=title)
+    if args.plots:
+        write_figures(runs, args.plots, title=title)
 
 
 def _robots() -> int:

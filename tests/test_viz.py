@@ -1,0 +1,342 @@
+"""Replays and figures (integration): short closed-loop runs, files checked.
+
+The replay is decoded back into meshcat's commands to check what it holds;
+the figures are checked as PNG files (their look was checked by eye).
+"""
+
+from __future__ import annotations
+
+import base64
+import math
+import re
+import struct
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import umsgpack
+import yaml
+
+import trajscale
+from trajscale import TrajscaleError
+from trajscale._resources import configs_dir
+from trajscale.cli import main
+from trajscale.config import Config
+from trajscale.viz import write_figures, write_replay
+from trajscale.viz.plots import FIGURES
+from trajscale.viz.replay import REPLAY_FPS
+
+pytestmark = pytest.mark.integration
+
+PAPER = configs_dir() / "paper_xy.yaml"
+DURATION = 1.5  # [s]
+
+#: Anything that would make the page load something from the network.
+EXTERNAL = re.compile(
+    r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//|url\(\s*["']?\s*(?:https?:)?//"""
+    r"""|@import|<link\b|<iframe\b""",
+    re.IGNORECASE,
+)
+
+
+def short_paper_dict() -> dict:
+    """The paper's case, shortened, with a time-law the filter must slow down."""
+    data = yaml.safe_load(PAPER.read_text())
+    data["simulation"]["duration"] = DURATION
+    data["time_law"] = {"type": "linear", "rate": 2.0, "x_final": "2*pi"}
+    return data
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    cfg = Config.from_dict(short_paper_dict())
+    return [
+        trajscale.scale_trajectory(cfg),
+        trajscale.scale_trajectory(cfg, use_filter=False),
+    ]
+
+
+@pytest.fixture()
+def short_paper_file(tmp_path):
+    f = tmp_path / "short.yaml"
+    f.write_text(yaml.safe_dump(short_paper_dict()))
+    return f
+
+
+def page_commands(text: str) -> list[dict]:
+    """The meshcat commands a replay page replays, decoded."""
+    block = text.split("var commands = [", 1)[1].split("];", 1)[0]
+    return [
+        umsgpack.unpackb(base64.b64decode(item.strip().strip('"')))
+        for item in block.split(",")
+        if item.strip()
+    ]
+
+
+def objects(commands) -> set[str]:
+    return {c["path"] for c in commands if c["type"] == "set_object"}
+
+
+def animation(commands) -> dict:
+    (anim,) = [c for c in commands if c["type"] == "set_animation"]
+    return anim
+
+
+# --------------------------------------------------------------------------
+# Replay
+
+
+def test_replay_is_one_offline_file_with_both_runs_animated(paper_runs, tmp_path):
+    out = write_replay(paper_runs, tmp_path / "sub" / "replay.html", title="short")
+    text = out.read_text(encoding="utf-8")
+    assert out.stat().st_size > 100_000  # meshcat's JavaScript is embedded
+    assert text.count("<script") == 2 and "MeshCat.Viewer" in text
+    assert not EXTERNAL.search(text), EXTERNAL.search(text)
+    assert "<title>trajscale replay: short</title>" in text
+    assert "with the filter (left)" in text and "without the filter (right)" in text
+
+    commands = page_commands(text)
+    paths = objects(commands)
+    for prefix in ("/meshcat/run0", "/meshcat/run1"):
+        # The robot's meshes, the desired path, the actual trace, the marker.
+        assert any(p.startswith(prefix + "/robot/visuals/") for p in paths)
+        for part in ("desired", "actual", "target"):
+            assert f"{prefix}/{part}/tool" in paths
+    # The second run stands beside the first.
+    shift = [
+        c["matrix"][12:15]
+        for c in commands
+        if c["type"] == "set_transform" and c["path"] == "/meshcat/run1"
+    ]
+    assert np.linalg.norm(shift[0]) > 1.0
+
+    anim = animation(commands)
+    assert anim["options"]["play"] is True
+    clips = {a["path"]: a["clip"] for a in anim["animations"]}
+    for prefix in ("/meshcat/run0", "/meshcat/run1"):
+        clip = clips[f"{prefix}/target/tool"]
+        assert clip["fps"] == REPLAY_FPS
+        times = [k["time"] for k in clip["tracks"][0]["keys"]]
+        # Real time: the last frame is shown at the end of the run.
+        duration = paper_runs[0].t[-1]
+        assert times[-1] / clip["fps"] == pytest.approx(duration, abs=1 / REPLAY_FPS)
+        assert times == list(range(len(times)))
+        assert any(p.startswith(prefix + "/robot/visuals/") for p in clips)
+
+
+def test_replay_traces_are_the_forward_kinematics_of_the_runs(paper_runs, tmp_path):
+    text = write_replay(paper_runs, tmp_path / "r.html").read_text(encoding="utf-8")
+    commands = {c["path"]: c for c in page_commands(text) if c["type"] == "set_object"}
+
+    def line(path):
+        geom = commands[path]["object"]["geometries"][0]
+        arr = geom["data"]["attributes"]["position"]["array"]
+        return np.frombuffer(arr.data, dtype=np.float32).reshape(-1, 3)
+
+    for i, run in enumerate(paper_runs):
+        actual = line(f"/meshcat/run{i}/actual/tool")
+        # prismatic_xy: the tool is at (q1, q2) in the plane, 0.1 m up.
+        np.testing.assert_allclose(actual[0], [*run.q[0], 0.1], atol=1e-6)
+        np.testing.assert_allclose(actual[-1], [*run.q[-1], 0.1], atol=1e-6)
+        desired = line(f"/meshcat/run{i}/desired/tool")
+        np.testing.assert_allclose(
+            desired[:, :2],
+            run.path.positions(np.linspace(0, 2 * math.pi, len(desired))),
+            atol=1e-6,
+        )
+    # Without the filter the robot lags behind: the traces differ.
+    assert not np.allclose(
+        line("/meshcat/run0/actual/tool")[-1], line("/meshcat/run1/actual/tool")[-1]
+    )
+
+
+def test_replay_of_one_result(paper_runs, tmp_path):
+    text = write_replay(paper_runs[1], tmp_path / "one.html").read_text("utf-8")
+    paths = objects(page_commands(text))
+    assert "/meshcat/run0/actual/tool" in paths
+    assert not any(p.startswith("/meshcat/run1") for p in paths)
+    assert "<title>trajscale replay: prismatic_xy</title>" in text
+
+
+def test_replay_needs_a_result(tmp_path):
+    with pytest.raises(TrajscaleError, match="no result"):
+        write_replay([], tmp_path / "none.html")
+
+
+COMPOSITE_ARM = """
+  <joint name="{p}_mount" type="fixed">
+    <parent link="world"/><child link="{p}_base"/>
+    <origin xyz="0 {y} 0" rpy="0 0 0"/>
+  </joint>
+  <link name="{p}_base">
+    <visual><geometry><box size="1.2 0.1 0.04"/></geometry></visual>
+  </link>
+  <joint name="{p}_x" type="prismatic">
+    <parent link="{p}_base"/><child link="{p}_carriage"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="-1" upper="1" effort="15" velocity="0.65"/>
+  </joint>
+  <link name="{p}_carriage">
+    <inertial><mass value="20"/>
+      <inertia ixx="0.5" ixy="0" ixz="0" iyy="0.05" iyz="0" izz="0.5"/></inertial>
+    <visual><geometry><box size="0.1 0.8 0.04"/></geometry></visual>
+  </link>
+  <joint name="{p}_y" type="prismatic">
+    <parent link="{p}_carriage"/><child link="{p}_slider"/>
+    <origin xyz="0 0 0.04"/><axis xyz="0 1 0"/>
+    <limit lower="-1" upper="1" effort="15" velocity="0.65"/>
+  </joint>
+  <link name="{p}_slider">
+    <inertial><mass value="4"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+    <visual><geometry><sphere radius="0.03"/></geometry></visual>
+  </link>
+  <joint name="{p}_tool_joint" type="fixed">
+    <parent link="{p}_slider"/><child link="{p}_tool"/>
+    <origin xyz="0 0 0.05"/>
+  </joint>
+  <link name="{p}_tool"/>
+"""
+
+
+@pytest.fixture(scope="module")
+def composite_run(tmp_path_factory):
+    """One robot model holding two XY arms, each with its own tool frame."""
+    urdf = tmp_path_factory.mktemp("composite") / "two_arms.urdf"
+    arms = COMPOSITE_ARM.format(p="left", y=0.0) + COMPOSITE_ARM.format(
+        p="right", y=1.5
+    )
+    urdf.write_text(f'<robot name="two_arms"><link name="world"/>{arms}</robot>')
+    robot = trajscale.load_robot(urdf)
+    robot.tool_frames = ["left_tool", "right_tool"]
+    path = trajscale.Ellipse(
+        center=[0.2, 0.0, 0.2, 0.0],
+        axis_a=[-0.2, 0.0, -0.2, 0.0],
+        axis_b=[0.0, 0.3, 0.0, -0.3],
+    )
+    return trajscale.simulate(
+        robot,
+        path,
+        trajscale.Linear(rate=2.0, x_final=2 * math.pi),
+        kp=[200.0] * 4,
+        kv=[60.0] * 4,
+        duration=0.5,
+    )
+
+
+def test_replay_of_a_composite_robot_draws_every_tool(composite_run, tmp_path):
+    text = write_replay(composite_run, tmp_path / "two.html").read_text("utf-8")
+    commands = page_commands(text)
+    paths = objects(commands)
+    for tool in ("left_tool", "right_tool"):
+        for part in ("desired", "actual", "target"):
+            assert f"/meshcat/run0/{part}/{tool}" in paths
+    clips = {a["path"] for a in animation(commands)["animations"]}
+    assert {"/meshcat/run0/target/left_tool", "/meshcat/run0/target/right_tool"} <= (
+        clips
+    )
+
+
+# --------------------------------------------------------------------------
+# Figures
+
+
+def png_size(path) -> tuple[int, int]:
+    head = path.read_bytes()[:24]
+    assert head[:8] == b"\x89PNG\r\n\x1a\n", f"{path} is not a PNG"
+    return struct.unpack(">II", head[16:24])
+
+
+def test_figures_are_written_for_each_run(paper_runs, tmp_path):
+    files = write_figures(paper_runs, tmp_path / "figs", title="short")
+    names = [f.name for f in files]
+    assert names == [
+        f"{tag}_{kind}.png" for tag in ("filter", "no_filter") for kind in FIGURES
+    ]
+    for f in files:
+        width, height = png_size(f)
+        assert width >= 500 and height >= 400 and f.stat().st_size > 10_000
+
+
+def test_figures_of_a_robot_with_two_tools(composite_run, tmp_path):
+    files = write_figures(composite_run, tmp_path)
+    assert [f.name for f in files] == [f"filter_{kind}.png" for kind in FIGURES]
+    # Four joints: one row of torques per joint.
+    assert (
+        png_size(tmp_path / "filter_torque.png")[1]
+        > png_size(tmp_path / "filter_x_dot.png")[1] * 1.5
+    )
+
+
+def test_figures_need_a_result(tmp_path):
+    with pytest.raises(TrajscaleError, match="no result"):
+        write_figures([], tmp_path)
+
+
+def test_viz_imports_nothing_heavy():
+    code = (
+        "import sys, trajscale, trajscale.viz, trajscale.cli; "
+        "trajscale.scale_trajectory; "
+        "heavy = {'matplotlib', 'meshcat'} & set(sys.modules); "
+        "assert not heavy, heavy"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+# --------------------------------------------------------------------------
+# Command line
+
+
+def test_cli_writes_replay_with_comparison_and_figures(short_paper_file, tmp_path):
+    html, figs = tmp_path / "replay.html", tmp_path / "figs"
+    args = ["run", str(short_paper_file), "--html", str(html), "--plots", str(figs)]
+    assert main(args) == 0
+    paths = objects(page_commands(html.read_text("utf-8")))
+    assert "/meshcat/run1/actual/tool" in paths  # the unscaled comparison
+    assert sorted(p.name for p in figs.iterdir()) == sorted(
+        f"{tag}_{kind}.png" for tag in ("filter", "no_filter") for kind in FIGURES
+    )
+
+
+def test_cli_no_filter_replays_that_run_alone(short_paper_file, tmp_path):
+    html = tmp_path / "replay.html"
+    assert main(["run", str(short_paper_file), "--no-filter", "--html", str(html)]) == 0
+    text = html.read_text("utf-8")
+    assert "without the filter" in text and "with the filter" not in text
+    assert not any(p.startswith("/meshcat/run1") for p in objects(page_commands(text)))
+
+
+@pytest.mark.parametrize(
+    "module, option, hint",
+    [
+        ("matplotlib", "--plots", 'pip install "trajscale[plots]"'),
+        ("meshcat", "--html", "pip install"),
+    ],
+)
+def test_cli_missing_package_is_one_line_status_2(
+    module, option, hint, short_paper_file, tmp_path
+):
+    code = (
+        f"import sys; sys.modules[{module!r}] = None; "
+        "from trajscale.cli import main; sys.exit(main(sys.argv[1:]))"
+    )
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            code,
+            "run",
+            str(short_paper_file),
+            option,
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and module in lines[0] and hint in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert proc.stdout == ""  # it fails before simulating
