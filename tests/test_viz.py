@@ -12,6 +12,7 @@ import re
 import struct
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -24,7 +25,7 @@ from trajscale._resources import configs_dir
 from trajscale.cli import main
 from trajscale.config import Config
 from trajscale.viz import write_figures, write_replay
-from trajscale.viz.plots import FIGURES
+from trajscale.viz.plots import FIGURES, _tags
 from trajscale.viz.replay import REPLAY_FPS
 
 pytestmark = pytest.mark.integration
@@ -248,15 +249,17 @@ def png_size(path) -> tuple[int, int]:
     return struct.unpack(">II", head[16:24])
 
 
-def test_figures_are_written_for_each_run(paper_runs, tmp_path):
-    files = write_figures(paper_runs, tmp_path / "figs", title="short")
-    names = [f.name for f in files]
-    assert names == [
-        f"{tag}_{kind}.png" for tag in ("filter", "no_filter") for kind in FIGURES
-    ]
+def test_figures_are_readable_pngs(paper_runs, tmp_path):
+    files = write_figures(paper_runs[0], tmp_path / "figs", title="short")
+    assert [f.name for f in files] == [f"filter_{kind}.png" for kind in FIGURES]
     for f in files:
         width, height = png_size(f)
         assert width >= 500 and height >= 400 and f.stat().st_size > 10_000
+
+
+def test_figure_files_are_named_by_run():
+    runs = [SimpleNamespace(use_filter=flag) for flag in (True, False, True)]
+    assert _tags(runs) == ["filter_1", "no_filter", "filter_2"]
 
 
 def test_figures_of_a_robot_with_two_tools(composite_run, tmp_path):
