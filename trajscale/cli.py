@@ -75,6 +75,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("trajscale: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into `head` and the like
+        sys.stderr.close()
+        return 0
     except Exception as exc:  # a bug of ours: say so, briefly
         if args.debug:
             traceback.print_exc()
@@ -154,6 +157,7 @@ def _robots() -> int:
 
 _ROWS = [
     ("e_max", "max path error ||Gamma(x) - q||", "{:.4g}", "{q}"),
+    ("e_tool_max", "max tool position error", "{:.4g}", "m"),
     ("t_end", "simulated time", "{:.4g}", "s"),
     ("x_final", "final path parameter x", "{:.6g}", ""),
     ("t_arrival", "first arrival at x_final", "{:.4g}", "s"),
@@ -162,6 +166,7 @@ _ROWS = [
     ("velocity_excess", "max joint velocity excess (commanded)", "{:.4g}", "{v}"),
     ("saturated_steps", "steps with saturated torque", "{}", ""),
     ("infeasible_steps", "steps with infeasible bounds", "{}", ""),
+    ("infeasible_intervals", "infeasible bounds during", "{}", "s"),
     ("tracking_lost_at", "tracking of r lost at", "{}", "s"),
     ("tracking_regained_at", "tracking of r regained at", "{}", "s"),
     ("us_per_period", "compute time per period", "{:.1f}", "us"),
@@ -178,8 +183,11 @@ def _table(m: dict, units: tuple[str, str, str]) -> str:
         if v is None:
             text = "never"
         elif isinstance(v, list):
-            text = ", ".join(f"{x:.3f}" for x in v[:6]) + (" ..." if len(v) > 6 else "")
-            text = text or "-"
+            items = [
+                f"{x[0]:.3f}-{x[1]:.3f}" if isinstance(x, list) else f"{x:.3f}"
+                for x in v[:4]
+            ]
+            text = ", ".join(items) + (" ..." if len(v) > 4 else "") or "-"
         else:
             text = fmt.format(v)
         unit = unit.format(q=u_q, v=u_v, tau=u_tau)
