@@ -4,10 +4,13 @@ Generated from the folder, so a new config is tested by adding it. Each run
 must be finite, keep the commanded path acceleration inside ``[U-, U+]``
 wherever the bounds are inside the paper's domain, have no infeasible step
 and no torque excess when the guard is on, stop at the path end, and follow
-its path far better than the same reference unscaled.
+its path far better than the same reference unscaled, and give an offline
+replay.
 """
 
 from __future__ import annotations
+
+import re
 
 import numpy as np
 import pytest
@@ -16,6 +19,7 @@ import yaml
 from trajscale import FilterStatus, scale_trajectory
 from trajscale._resources import configs_dir
 from trajscale.config import Config
+from trajscale.viz.replay import write_replay
 
 pytestmark = pytest.mark.integration
 
@@ -38,7 +42,7 @@ def test_the_catalogue_has_what_issue_4_asks_for():
 
 
 @pytest.mark.parametrize("name", CONFIGS)
-def test_config_runs_within_its_bounds_and_follows_its_path(name):
+def test_config_runs_within_its_bounds_and_follows_its_path(name, tmp_path):
     cfg = load(name)
     res = scale_trajectory(cfg)
     m = res.metrics
@@ -60,3 +64,9 @@ def test_config_runs_within_its_bounds_and_follows_its_path(name):
     assert m["tracking_lost_at"], "the reference should be too fast somewhere"
     unscaled = scale_trajectory(cfg, use_filter=False)
     assert m["e_max"] < 0.05 * unscaled.metrics["e_max"]
+    # The replay of both runs, as `trajscale run --html` writes it: more
+    # than 100 kB, and nothing fetched from the network.
+    page = write_replay([res, unscaled], tmp_path / "replay.html")
+    text = page.read_text()
+    assert page.stat().st_size > 100_000
+    assert not re.search(r"""(src|href)\s*=\s*["']?(https?:)?//""", text)
