@@ -39,7 +39,9 @@ that domain; it applies the policy below and reports it in
   the filter never goes below ``vel_min``.
 
 NaN anywhere, infinite ``r``/``r_dot`` or magnitudes beyond ``1e100`` raise
-:class:`ValueError`: those are bugs in the caller, not bounds.
+:class:`ValueError`: those are bugs in the caller, not bounds. So do bounds
+that would take the state beyond ``1e100`` (the state is left as it was),
+and a period ``dt`` outside ``[1e-100, 1e100]`` s.
 """
 
 from __future__ import annotations
@@ -204,8 +206,11 @@ class VSFilter:
 
     def __init__(self, dt: float, x: float = 0.0, x_dot: float = 0.0) -> None:
         dt = float(dt)
-        if not 0.0 < dt < _INF:
-            raise ValueError(f"dt = {dt!r} s: the sampling period must be > 0")
+        if not 1.0 / _MAX_ABS <= dt <= _MAX_ABS:
+            raise ValueError(
+                f"dt = {dt!r} s: the sampling period must be > 0, "
+                f"from {1.0 / _MAX_ABS:g} to {_MAX_ABS:g} s"
+            )
         self._dt = dt
         self.x = _check_finite("x", x)
         self.x_dot = _check_finite("x_dot", x_dot)
@@ -250,8 +255,9 @@ class VSFilter:
             the paper's domain.
 
         Raises:
-            ValueError: ``r`` or ``r_dot`` not finite (or beyond 1e100), or a
-                bound is NaN.
+            ValueError: ``r`` or ``r_dot`` not finite (or beyond 1e100), a
+                bound is NaN, or the bounds would take the state beyond
+                1e100; the state is then left unchanged.
         """
         if not (-_MAX_ABS <= r <= _MAX_ABS and -_MAX_ABS <= r_dot <= _MAX_ABS):
             _check_finite("r", r)
@@ -284,13 +290,16 @@ class VSFilter:
         y = x - r
         yd = xd - rd
 
-        if not status & _OUT_OF_DOMAIN:
-            u = _law(T, y, yd, rd, vlo, vhi, lo, hi)
-        elif status & _ACC_EMPTY:
-            u = _brake(lo, hi, y, yd, T)
-        else:
-            am, ap = _law_bounds(lo, hi, y, yd, T)
-            u = _law(T, y, yd, rd, vlo, vhi, am, ap)
+        try:
+            if not status & _OUT_OF_DOMAIN:
+                u = _law(T, y, yd, rd, vlo, vhi, lo, hi)
+            elif status & _ACC_EMPTY:
+                u = _brake(lo, hi, y, yd, T)
+            else:
+                am, ap = _law_bounds(lo, hi, y, yd, T)
+                u = _law(T, y, yd, rd, vlo, vhi, am, ap)
+        except (ZeroDivisionError, OverflowError, ValueError):
+            u = math.nan  # under- or overflow at extreme magnitudes: see below
         if u != u:
             # Overflow at extreme magnitudes: bang toward the reference.
             status |= _NUMERIC_FALLBACK
@@ -317,7 +326,13 @@ class VSFilter:
         xd_next = xd + T * u
         if xd >= vlo > xd_next:
             xd_next = vlo
-        self.x = x + T * xd + 0.5 * T * T * u
+        x_next = x + T * xd + 0.5 * T * T * u
+        if not (-_MAX_ABS <= x_next <= _MAX_ABS and -_MAX_ABS <= xd_next <= _MAX_ABS):
+            raise ValueError(
+                f"{bounds!r} with u = {u!r}: the step would take the state to "
+                f"x = {x_next!r}, x_dot = {xd_next!r}, beyond +-{_MAX_ABS:g}"
+            )
+        self.x = x_next
         self.x_dot = xd_next
         self.u = u
         self._status = status
