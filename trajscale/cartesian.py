@@ -26,27 +26,43 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import PathError
+from .exceptions import PathError, RobotModelError
 from .path import Spline
 from .robot import Robot
 
 __all__ = ["CARTESIAN_PATH_TYPES", "CartesianCircle", "CartesianLine", "CartesianPath"]
 
 _ORIENTATIONS = ("fixed", "free")
+_MAX_SAMPLES = 100_000  # IK samples: beyond, the one-time pass takes minutes
+
+
+def _array(value) -> np.ndarray | None:
+    """``value`` as a float array, ``None`` if it is not numbers."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        return None
 
 
 def _vec3(name: str, value) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+    arr = _array(value)
+    if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise PathError(
             f"expected 3 finite numbers [m], got {value!r}", key=f"path.{name}"
         )
     return arr
 
 
+def _positive(name: str, value, unit: str = "") -> float:
+    arr = _array(value)
+    if arr is None or arr.shape != () or not (math.isfinite(arr) and arr > 0):
+        raise PathError(f"{name} must be > 0{unit}, got {value!r}", key=f"path.{name}")
+    return float(arr)
+
+
 def _q_start(robot: Robot, q_start) -> np.ndarray:
-    q0 = np.asarray(q_start, dtype=float)
-    if q0.shape != (robot.n,) or not np.all(np.isfinite(q0)):
+    q0 = _array(q_start)
+    if q0 is None or q0.shape != (robot.n,) or not np.all(np.isfinite(q0)):
         raise PathError(
             f"q_start must be {robot.n} finite joint positions, got {q_start!r}",
             key="path.q_start",
@@ -54,12 +70,22 @@ def _q_start(robot: Robot, q_start) -> np.ndarray:
     return q0
 
 
+def _frame_id(robot: Robot, frame: str | None) -> int:
+    """``robot.frame_id(frame)``, its error keyed to the config."""
+    try:
+        return robot.frame_id(frame)
+    except RobotModelError as exc:
+        key = "path.frame" if frame else "robot.end_effector"
+        raise RobotModelError(exc.message, key=key, hint=exc.hint) from None
+
+
 def _tool_position(robot: Robot, q: np.ndarray, frame, base) -> np.ndarray:
     """Tool position of ``q`` in the world frame [m]."""
+    fid = _frame_id(robot, frame)
     data = robot.new_data()
     pin.framesForwardKinematics(robot.model, data, q)
     world = base if base is not None else pin.SE3.Identity()
-    return world.act(data.oMf[robot.frame_id(frame)].translation)
+    return world.act(data.oMf[fid].translation)
 
 
 class CartesianPath(Spline):
@@ -103,18 +129,20 @@ class CartesianPath(Spline):
                 f"got {orientation!r}",
                 key="path.orientation",
             )
-        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 4:
+        if (
+            isinstance(samples, bool)
+            or not isinstance(samples, int)
+            or not 4 <= samples <= _MAX_SAMPLES
+        ):
             raise PathError(
-                f"samples must be an integer >= 4, got {samples!r}", key="path.samples"
+                f"samples must be an integer from 4 to {_MAX_SAMPLES}, got {samples!r}",
+                key="path.samples",
             )
-        if not (tolerance > 0 and math.isfinite(tolerance)):
-            raise PathError(
-                f"tolerance must be > 0 [m], got {tolerance!r}", key="path.tolerance"
-            )
+        tolerance = _positive("tolerance", tolerance, " [m]")
         q0 = _q_start(robot, q_start)
         self.robot_name = robot.name
         self.frame = frame or robot.default_frame
-        fid = robot.frame_id(self.frame)
+        fid = _frame_id(robot, frame)
         self._world_from_base = base if base is not None else pin.SE3.Identity()
         ik = _IK(robot, fid, q0, orientation == "fixed")
         xs = np.linspace(0.0, length, samples)
@@ -242,25 +270,15 @@ class CartesianCircle(CartesianPath):
         base: pin.SE3 | None = None,
     ):
         self.center = _vec3("center", center)
-        self.radius = float(radius)
-        if not (self.radius > 0 and math.isfinite(self.radius)):
-            raise PathError(
-                f"radius must be > 0 [m], got {radius!r}", key="path.radius"
-            )
-        if not (turns > 0 and math.isfinite(turns)):
-            raise PathError(f"turns must be > 0, got {turns!r}", key="path.turns")
+        self.radius = _positive("radius", radius, " [m]")
+        turns = _positive("turns", turns)
         n = _vec3("normal", normal)
         if np.linalg.norm(n) < 1e-9:
             raise PathError("normal must not be zero", key="path.normal")
         n = n / np.linalg.norm(n)
         if start_direction is None:
-            fid = robot.frame_id(frame)
-            data = robot.new_data()
-            pin.framesForwardKinematics(
-                robot.model, data, np.asarray(q_start, dtype=float)
-            )
-            world = base if base is not None else pin.SE3.Identity()
-            start_direction = world.act(data.oMf[fid].translation) - self.center
+            tool = _tool_position(robot, _q_start(robot, q_start), frame, base)
+            start_direction = tool - self.center
         d = _vec3("start_direction", start_direction)
         d = d - n * (d @ n)
         if np.linalg.norm(d) < 1e-9:
@@ -348,9 +366,26 @@ class _IK:
         return self.data.oMf[self.fid].rotation.copy()
 
     def solve(self, p, rotation, q, where: str, iters: int = 200) -> np.ndarray:
+        try:
+            with np.errstate(all="ignore"):
+                q, err_p = self._solve(p, rotation, q, iters)
+        except np.linalg.LinAlgError:  # a target far beyond reach: NaN steps
+            q, err_p = None, math.inf
+        if q is not None:
+            return q
+        raise PathError(
+            f"inverse kinematics did not converge at {where}: the tool is "
+            f"{err_p:.3g} m from the curve",
+            key="path",
+            hint="check the curve is reachable from q_start and away from joint limits",
+        )
+
+    def _solve(self, p, rotation, q, iters: int):
+        """``(q, 0)`` on convergence, else ``(None, distance left [m])``."""
         model, data, fid = self.model, self.data, self.fid
         q = q.copy()
         damping = 1e-6
+        err_p = np.full(3, math.inf)
         for _ in range(iters):
             pin.computeJointJacobians(model, data, q)
             pin.updateFramePlacements(model, data)
@@ -367,19 +402,16 @@ class _IK:
             if np.linalg.norm(err_p) < 1e-10 and (
                 rotation is None or np.linalg.norm(err[3:]) < 1e-9
             ):
-                return q
+                return q, 0.0
             jjt = j @ j.T + damping * np.eye(j.shape[0])
             dq = j.T @ np.linalg.solve(jjt, err)
             # A gentle pull toward the rest posture, in the null space of j.
             null = np.eye(q.size) - np.linalg.pinv(j) @ j
             dq += 0.05 * null @ (self.q_rest - q)
             step = np.linalg.norm(dq)
+            if not math.isfinite(step):
+                break
             if step > 0.2:
                 dq *= 0.2 / step
             q = np.clip(q + dq, self.lower, self.upper)
-        raise PathError(
-            f"inverse kinematics did not converge at {where}: the tool is "
-            f"{np.linalg.norm(err_p):.3g} m from the curve",
-            key="path",
-            hint="check the curve is reachable from q_start and away from joint limits",
-        )
+        return None, float(np.linalg.norm(err_p))

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import abc
 import bisect
+import contextlib
 import math
 from collections.abc import Sequence
 
@@ -103,10 +104,18 @@ class Path(abc.ABC):
         )
 
 
+def _floats(value, key: str, what: str) -> np.ndarray:
+    """``value`` as a float array, or a :class:`PathError` naming ``key``."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise PathError(f"expected {what}, got {value!r}", key=key) from None
+
+
 def _vector(name: str, value, n: int | None = None) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    want = f"a list of {n} numbers" if n else "a list of numbers"
+    arr = _floats(value, f"path.{name}", want)
     if arr.ndim != 1 or arr.size == 0 or (n is not None and arr.size != n):
-        want = f"a list of {n} numbers" if n else "a list of numbers"
         raise PathError(f"expected {want}, got {value!r}", key=f"path.{name}")
     if not np.all(np.isfinite(arr)):
         raise PathError(f"values must be finite, got {value!r}", key=f"path.{name}")
@@ -114,7 +123,10 @@ def _vector(name: str, value, n: int | None = None) -> np.ndarray:
 
 
 def _x_final(value: float) -> float:
-    x_final = float(value)
+    x_final = _floats(value, "path.x_final", "a number > 0")
+    if x_final.ndim != 0:
+        raise PathError(f"expected a number > 0, got {value!r}", key="path.x_final")
+    x_final = float(x_final)
     if not (math.isfinite(x_final) and x_final > 0.0):
         raise PathError(f"x_final must be > 0, got {value!r}", key="path.x_final")
     return x_final
@@ -207,8 +219,10 @@ class Spline(Path):
     """
 
     def __init__(self, waypoints, x_final: float = 1.0, knots=None):
-        pts = np.asarray(waypoints, dtype=float)
-        if pts.ndim != 2 or pts.shape[0] < 2:
+        pts = _floats(
+            waypoints, "path.waypoints", "a list of joint vectors of equal length"
+        )
+        if pts.ndim != 2 or pts.shape[0] < 2 or pts.shape[1] == 0:
             raise PathError(
                 "waypoints must be a list of at least 2 joint vectors, "
                 f"got {waypoints!r}",
@@ -219,19 +233,22 @@ class Spline(Path):
         self.n = pts.shape[1]
         self.x_final = _x_final(x_final)
         if knots is None:
-            chord = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+            with np.errstate(all="ignore"):  # overflow: caught below
+                chord = np.linalg.norm(np.diff(pts, axis=0), axis=1)
             if np.any(chord == 0.0):
                 k = int(np.flatnonzero(chord == 0.0)[0])
                 raise PathError(
                     f"waypoints {k} and {k + 1} are the same point",
                     key="path.waypoints",
                 )
-            s = np.r_[0.0, np.cumsum(chord)]
-            knots = s / s[-1] * self.x_final
+            with np.errstate(all="ignore"):
+                s = np.r_[0.0, np.cumsum(chord)]
+                knots = s / s[-1] * self.x_final
         else:
-            knots = np.asarray(knots, dtype=float)
+            knots = _floats(knots, "path.knots", "a list of numbers")
             if (
                 knots.shape != (pts.shape[0],)
+                or not np.all(np.isfinite(knots))
                 or np.any(np.diff(knots) <= 0)
                 or abs(knots[0]) > 1e-12
                 or abs(knots[-1] - self.x_final) > 1e-9 * self.x_final
@@ -242,7 +259,17 @@ class Spline(Path):
                 )
         self.waypoints = pts
         self.knots = knots
-        self._coef = _natural_cubic(knots, pts)  # (segments, 4, n)
+        coef = None
+        if np.all(np.isfinite(knots)):
+            with np.errstate(all="ignore"), contextlib.suppress(np.linalg.LinAlgError):
+                coef = _natural_cubic(knots, pts)  # (segments, 4, n)
+        if coef is None or not np.all(np.isfinite(coef)):
+            raise PathError(
+                "the spline through these waypoints overflows",
+                key="path.waypoints",
+                hint="give joint positions of a sensible size [m or rad]",
+            )
+        self._coef = coef
         self._breaks = knots.tolist()
 
     def _segment(self, x: float) -> int:

@@ -203,6 +203,7 @@ def _erd_loader(name: str):
     except ImportError as exc:  # pragma: no cover - a runtime dependency
         raise RobotModelError(
             f"robot '{name}' needs example-robot-data, which is not installed",
+            key="robot.urdf",
             hint="pip install example-robot-data-loaders",
         ) from exc
     return robots_loader.ROBOTS.get(name), robots_loader
@@ -216,6 +217,7 @@ def _erd_urdf(name: str) -> tuple[Path, list[str]] | None:
     if not loader.urdf_filename or loader.free_flyer:
         raise RobotModelError(
             f"example-robot-data robot '{name}' is not a fixed-base URDF arm",
+            key="robot.urdf",
             hint="trajscale scales paths of fixed-base manipulators",
         )
     rel = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
@@ -374,7 +376,12 @@ def load_robot(
         **values,
     )
     if end_effector is not None:
-        robot.frame_id(end_effector)  # fails early with the frame names
+        try:
+            robot.frame_id(end_effector)  # fails early with the frame names
+        except RobotModelError as exc:
+            raise RobotModelError(
+                exc.message, key="robot.end_effector", hint=exc.hint
+            ) from None
     return robot
 
 

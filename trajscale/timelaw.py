@@ -28,6 +28,12 @@ __all__ = [
 ]
 
 
+#: Largest magnitude of ``r``, ``r_dot``, ``r_ddot`` a time-law may reach
+#: (the filter's own limit, :mod:`trajscale.filter`).
+_MAX = 1e100
+_MIN = -_MAX
+
+
 class TimeLaw(abc.ABC):
     """A nominal time-law ``r(t)``, held after :attr:`duration`.
 
@@ -56,8 +62,18 @@ class TimeLaw(abc.ABC):
         return self.r(self.duration)
 
 
+def _number(value, key: str) -> float:
+    """``float(value)`` for a real number, else a :class:`PathError` on ``key``."""
+    if not isinstance(value, bool):
+        try:
+            return float(value)
+        except (TypeError, ValueError, OverflowError):
+            pass
+    raise PathError(f"expected a number, got {value!r}", key=key)
+
+
 def _positive(name: str, value: float) -> float:
-    v = float(value)
+    v = _number(value, f"time_law.{name}")
     if not (math.isfinite(v) and v > 0.0):
         raise PathError(f"must be a number > 0, got {value!r}", key=f"time_law.{name}")
     return v
@@ -81,8 +97,18 @@ class PiecewisePolynomial(TimeLaw):
     """
 
     def __init__(self, breaks: Sequence[float], coeffs: Sequence[Sequence[float]]):
-        self.breaks = [float(b) for b in breaks]
-        self.coeffs = [[float(c) for c in cs] for cs in coeffs]
+        key = "time_law.pieces"
+        self.breaks = [_number(b, f"{key}[{j}].until") for j, b in enumerate(breaks)]
+        self.coeffs = []
+        for j, cs in enumerate(coeffs):
+            if isinstance(cs, (str, bytes)) or not hasattr(cs, "__iter__"):
+                raise PathError(
+                    f"expected a list of coefficients, got {cs!r}",
+                    key=f"{key}[{j}].coeffs",
+                )
+            self.coeffs.append(
+                [_number(c, f"{key}[{j}].coeffs[{i}]") for i, c in enumerate(cs)]
+            )
         if not self.breaks or len(self.breaks) != len(self.coeffs):
             raise PathError(
                 "give one 'until' time and one coefficient list per piece",
@@ -110,6 +136,16 @@ class PiecewisePolynomial(TimeLaw):
                 key="time_law.pieces[0].coeffs",
                 hint="make the constant coefficient of the first piece 0",
             )
+        for j, end in enumerate(self.breaks):  # overflow, sampled on each piece
+            start = self.breaks[j - 1] if j else 0.0
+            for i in range(17):
+                t = start + (end - start) * i / 16
+                if not all(_MIN <= v <= _MAX for v in self._poly(j, t)):
+                    raise PathError(
+                        f"r(t) or its derivatives overflow at t = {t:g} s",
+                        key=f"time_law.pieces[{j}].coeffs",
+                        hint="give coefficients and times of a sensible size",
+                    )
         for j in range(1, len(self.breaks)):
             t = self.breaks[j - 1]
             left, right = self._poly(j - 1, t)[0], self._poly(j, t)[0]
@@ -177,13 +213,13 @@ class Trapezoidal(TimeLaw):
         self.v_max = _positive("v_max", v_max)
         self.a_max = _positive("a_max", a_max)
         t_acc = self.v_max / self.a_max
-        if self.a_max * t_acc**2 > self._x_final:  # triangle
+        if self.a_max * (t_acc * t_acc) > self._x_final:  # triangle
             t_acc = math.sqrt(self._x_final / self.a_max)
             self.v_peak = self.a_max * t_acc
             t_cruise = 0.0
         else:
             self.v_peak = self.v_max
-            t_cruise = (self._x_final - self.a_max * t_acc**2) / self.v_max
+            t_cruise = (self._x_final - self.a_max * (t_acc * t_acc)) / self.v_max
         self.t_acc = t_acc
         self.t_cruise = t_cruise
         self.duration = 2.0 * t_acc + t_cruise
