@@ -3,11 +3,14 @@
 A config names a robot, a path, a time-law, the controller and the
 simulation. :func:`load_config` reads and checks it before anything runs:
 unknown keys (with the closest valid name), wrong types, missing fields,
-non-finite or out-of-range numbers all raise :class:`~trajscale.ConfigError`
-naming the key, the file and the line. :meth:`Config.build` then loads the
-robot and checks what needs it: gains of the right length, a path with one
-value per joint inside the joint position limits, a time-law from 0 to the
-path's end.
+non-finite or out-of-range numbers (beyond :data:`MAX_MAGNITUDE`), a
+simulation of no period or of too many, all raise
+:class:`~trajscale.ConfigError` naming the key, the file and the line.
+:meth:`Config.build` then loads the robot and checks what needs it: gains of
+the right length, a path with one value per joint inside the joint position
+limits, a time-law from 0 to the path's end, with the guard on a path that
+can be followed at some speed, and a plant step stable for the robot's
+damping.
 
 Numbers may be written as arithmetic on ``pi`` and ``e`` (``2*pi``,
 ``pi/12``); they are parsed, never ``eval``-ed.
@@ -68,8 +71,13 @@ def parse_number(value: Any) -> float:
     """
     if isinstance(value, bool):
         raise ValueError(f"expected a number, got {value!r}")
-    if isinstance(value, (int, float)):
-        return float(value)
+    if isinstance(value, int):
+        try:
+            return float(value)
+        except OverflowError:  # a YAML integer of hundreds of digits
+            return math.inf if value > 0 else -math.inf
+    if isinstance(value, float):
+        return value
     if isinstance(value, str):
         try:
             tree = ast.parse(value.strip(), mode="eval")
@@ -227,9 +235,61 @@ class Config:
                 self._single() if self.path is not None else self._members()
             )
             self._check_end(path, time_law)
+            if self.filter.enabled and self.filter.guard is not None:
+                # The guard's one-time pre-pass (cached for the run) finds a
+                # path that cannot be followed at any speed, here, located.
+                from .guard import VelocityGuard
+
+                VelocityGuard.cached(robot, path, **dict(self.filter.guard))
+            self._check_simulation(robot, path, time_law)
         except TrajscaleError as exc:
             raise self._located(exc) from exc
         return Scenario(robot=robot, path=path, time_law=time_law, kp=kp, kv=kv)
+
+    def _check_simulation(self, robot, path: Path, time_law: TimeLaw) -> None:
+        """What the simulation needs of the robot and time-law.
+
+        A simulable number of periods when the duration defaults to the
+        time-law's, and a Runge-Kutta step that is stable for the robot's
+        damping (else the simulated robot blows up, or silently drifts).
+        """
+        import pinocchio as pin
+
+        sim, period = self.simulation, self.controller.period
+        if sim.duration is None:
+            problem = _periods_problem(time_law.duration + 2.0, period)
+            if problem:
+                raise ConfigError(
+                    f"the default simulated time (the time-law's "
+                    f"{time_law.duration:g} s + 2 s): {problem[0]}",
+                    key="simulation.duration",
+                    hint="set simulation.duration; " + problem[1],
+                )
+        if not np.any(robot.damping):
+            return
+        h = period / max(1, math.ceil(period / sim.max_step - 1e-9))  # as Plant
+        data = robot.new_data()
+        damping = np.diag(robot.damping)
+        worst, x_worst = 0.0, 0.0
+        for x in np.linspace(0.0, path.x_final, 9):
+            mass = pin.crba(robot.model, data, path.evaluate(float(x))[0])
+            mass = np.triu(mass) + np.triu(mass, 1).T
+            try:
+                rates = np.linalg.eigvals(np.linalg.solve(mass, damping))
+            except np.linalg.LinAlgError:  # a singular inertia: not ours to judge
+                continue
+            rate = float(np.max(np.abs(rates)))
+            if rate > worst:
+                worst, x_worst = rate, float(x)
+        if h * worst > _RK4_STABLE:
+            raise ConfigError(
+                f"the plant's Runge-Kutta step of {h:g} s is unstable with the "
+                f"robot's damping: step x damping / inertia = {h * worst:.3g} "
+                f"(above {_RK4_STABLE}) at x = {x_worst:.4g}",
+                key="simulation.max_step",
+                hint=f"lower simulation.max_step to {_RK4_STABLE / worst:.2g} s or "
+                "less, or reduce robot.limits.damping",
+            )
 
     def _member(self, spec: RobotConfig, path_spec, prefix: str, base):
         """Robot and path of one robot; error keys prefixed with ``prefix``."""
@@ -347,6 +407,40 @@ class Config:
         """
         kp, kv = self._resolve_gains([n])
         return list(kp), list(kv)
+
+
+#: Largest magnitude of a finite number in a config (beyond, arithmetic on
+#: the values can overflow: a torque of kp * error * inertia, say).
+MAX_MAGNITUDE = 1e15
+
+#: Most control periods, and plant steps per period, a simulation may take.
+MAX_PERIODS = 10**6  # 1000 s at 1 kHz; the run keeps every period in memory
+MAX_STEPS_PER_PERIOD = 10**4
+#: Largest ``step * damping / inertia`` of the plant's Runge-Kutta method:
+#: RK4 is stable on ``v' = -lambda v`` up to ``h lambda = 2.78``.
+_RK4_STABLE = 2.5
+
+
+def _periods_problem(duration: float, period: float) -> tuple[str, str] | None:
+    """``(message, hint)`` if ``duration`` [s] is too short or too long.
+
+    That is, if it is not a simulable number of control periods of
+    ``period`` [s]; ``None`` if it is.
+    """
+    periods = duration / period
+    if not periods > 0.5:  # simulate() runs round(duration / period) periods
+        return (
+            f"{duration:g} s is shorter than one control period "
+            f"(controller.period = {period:g} s)",
+            "simulate at least one period, or shorten controller.period",
+        )
+    if periods > MAX_PERIODS:
+        return (
+            f"{duration:g} s is {periods:.3g} control periods of {period:g} s, "
+            f"more than the {MAX_PERIODS:.0e} a simulation may take",
+            "shorten simulation.duration or lengthen controller.period",
+        )
+    return None
 
 
 def _rekeyed(exc: TrajscaleError, prefix: str) -> TrajscaleError:
@@ -500,9 +594,18 @@ class _Parser:
         try:
             v = parse_number(value)
         except ValueError:
-            raise self.error(key, f"expected a number, got {value!r}") from None
+            raise self.error(key, f"expected a number, got {_show(value)}") from None
         if finite and not math.isfinite(v):
-            raise self.error(key, f"must be finite, got {value!r}")
+            raise self.error(key, f"must be finite, got {_show(value)}")
+        if v != v:
+            raise self.error(key, f"expected a number, got {_show(value)}")
+        if finite and abs(v) > MAX_MAGNITUDE:
+            raise self.error(
+                key,
+                f"{v:g} is too large",
+                hint=f"numbers of a config are physical values in SI units, "
+                f"within +-{MAX_MAGNITUDE:g}",
+            )
         if positive and not v > 0.0:
             raise self.error(key, f"must be > 0, got {value!r}")
         if nonnegative and not v >= 0.0:
@@ -534,7 +637,11 @@ class _Parser:
             return [self.deep_numbers(v, f"{key}[{i}]") for i, v in enumerate(value)]
         if isinstance(value, Mapping):
             return {k: self.deep_numbers(v, f"{key}.{k}") for k, v in value.items()}
-        if isinstance(value, int) and not isinstance(value, bool):
+        if (
+            isinstance(value, int)
+            and not isinstance(value, bool)
+            and abs(value) <= 2**53
+        ):
             return value  # counts stay integers (samples, turns)
         return self.number(value, key)
 
@@ -564,12 +671,27 @@ class _Parser:
                 )
             robots = self.robots(data["robots"])
             path = None
+        controller = self.controller(data["controller"])
+        simulation = self.simulation(data.get("simulation", {}))
+        if simulation.duration is not None:
+            problem = _periods_problem(simulation.duration, controller.period)
+            if problem:
+                raise self.error("simulation.duration", *problem)
+        steps = controller.period / simulation.max_step
+        if steps > MAX_STEPS_PER_PERIOD:
+            raise self.error(
+                "simulation.max_step",
+                f"{simulation.max_step:g} s makes {steps:.3g} plant steps per "
+                f"control period of {controller.period:g} s, more than "
+                f"{MAX_STEPS_PER_PERIOD:.0e}",
+                hint="raise simulation.max_step or shorten controller.period",
+            )
         return Config(
             robots=robots,
             path=path,
             time_law=self.typed(data["time_law"], "time_law", TIME_LAW_TYPES),
-            controller=self.controller(data["controller"]),
-            simulation=self.simulation(data.get("simulation", {})),
+            controller=controller,
+            simulation=simulation,
             filter=self.filter(data.get("filter", {})),
             name=self.string(data["name"], "name") if "name" in data else "",
             description=str(data.get("description", "")),
@@ -665,7 +787,7 @@ class _Parser:
                 f"{key}.type", "missing", hint="one of " + ", ".join(registry)
             )
         kind = value["type"]
-        if kind not in registry:
+        if not isinstance(kind, str) or kind not in registry:
             close = difflib.get_close_matches(str(kind), list(registry), n=1)
             raise self.error(
                 f"{key}.type",
@@ -680,10 +802,12 @@ class _Parser:
         self.mapping(value, key, set(params) | {"type"}, required)
         out: dict[str, Any] = {"type": kind}
         for k, v in value.items():
-            if k != "type":
-                out[k] = (
-                    self.deep_numbers(v, f"{key}.{k}") if k not in _TEXT_PARAMS else v
-                )
+            if k == "type":
+                continue
+            if k not in _TEXT_PARAMS:
+                out[k] = self.deep_numbers(v, f"{key}.{k}")
+            else:  # a name, or null
+                out[k] = None if v is None else self.string(v, f"{key}.{k}")
         return out
 
     def controller(self, value) -> ControllerConfig:
@@ -795,6 +919,12 @@ def _parameters(cls) -> dict[str, bool]:
         if name not in ("self", "cls", "robot", "base")
         and p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)
     }
+
+
+def _show(value, width: int = 60) -> str:
+    """``repr(value)``, cut to ``width`` characters (a 400-digit integer)."""
+    text = repr(value)
+    return text if len(text) <= width else text[: width - 3] + "..."
 
 
 def _kind(value) -> str:
