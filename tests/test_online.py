@@ -147,3 +147,20 @@ def test_update_never_raises_on_any_input(paper, q, qd, t):
     cmd = scaler.update(q, qd, t=t)
     assert np.all(np.isfinite(cmd.tau)) and np.all(np.abs(cmd.tau) <= 15.0 + 1e-9)
     assert math.isfinite(cmd.x) and math.isfinite(cmd.x_dot)
+
+
+def test_first_sample_must_be_on_the_path_start(paper):
+    scaler, plant, sc = make(paper)
+    cmd = scaler.update(np.array([1e20, 0.0]), np.zeros(2))
+    assert cmd.status & ScalerStatus.JUMP
+    assert abs(cmd.x) < 1e-9 and np.all(np.abs(cmd.tau) <= 15.0)
+    cmd = scaler.update(*plant.measure())  # the robot is where the path starts
+    assert not cmd.status & (ScalerStatus.JUMP | ScalerStatus.BAD_MEASUREMENT)
+
+
+def test_a_short_simulation_is_refused_clearly(paper):
+    from trajscale import simulate
+
+    sc, (kp, kv) = paper
+    with pytest.raises(ValueError, match="shorter than one period"):
+        simulate(sc.robot, sc.path, sc.time_law, kp=kp, kv=kv, duration=1e-4)

@@ -180,14 +180,14 @@ def _table(m: dict, units: tuple[str, str, str]) -> str:
         if key not in m:
             continue
         v = m[key]
-        if v is None:
-            text = "never"
+        if v is None or v == []:
+            text, unit = ("never" if v is None else "-"), ""
         elif isinstance(v, list):
             items = [
                 f"{x[0]:.3f}-{x[1]:.3f}" if isinstance(x, list) else f"{x:.3f}"
                 for x in v[:4]
             ]
-            text = ", ".join(items) + (" ..." if len(v) > 4 else "") or "-"
+            text = ", ".join(items) + (" ..." if len(v) > 4 else "")
         else:
             text = fmt.format(v)
         unit = unit.format(q=u_q, v=u_v, tau=u_tau)

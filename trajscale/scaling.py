@@ -59,8 +59,9 @@ class ScalerStatus(enum.IntFlag):
     #: beyond ten times its limit: the last good state, propagated in time,
     #: was used instead (the desired state once in a fault stop).
     BAD_MEASUREMENT = 1
-    #: ``q`` jumped from the propagated last state by more than the jump
-    #: tolerance: handled as a bad measurement.
+    #: ``q`` jumped from the propagated last state (for the first sample:
+    #: from the path's start) by more than the jump tolerance: handled as a
+    #: bad measurement.
     JUMP = 2
     #: ``t`` skipped periods: the filter was advanced over them first (up to
     #: :data:`MAX_CATCH_UP` periods; a longer gap is a fault stop).
@@ -282,6 +283,8 @@ class OnlineScaler:
             status = 0
         self._bounds = bounds
         tau_cmd = path_torque(kbe.b1, kbe.b2, u)
+        if not np.all(np.isfinite(tau_cmd)):
+            raise FloatingPointError("non-finite torque")  # -> INTERNAL_ERROR
         tau = np.minimum(np.maximum(tau_cmd, self._tau_min), self._tau_max)
         if np.any(tau != tau_cmd):
             flags |= ScalerStatus.TORQUE_SATURATED
@@ -361,10 +364,10 @@ class OnlineScaler:
                 flags = ScalerStatus.BAD_MEASUREMENT
         except (TypeError, ValueError):
             flags = ScalerStatus.BAD_MEASUREMENT
-        if not flags and self._q_last is not None:
-            predicted = (
-                self._q_last + self._q_dot_last * (self.k - self._k_last) * self.period
-            )
+        if not flags:
+            # Against the last state propagated, or, for the first sample,
+            # against the path's start: the robot must begin on its path.
+            predicted = self._predicted()[0]
             if np.any(np.abs(q - predicted) > self.jump_tolerance):
                 flags = ScalerStatus.JUMP
         if flags:
@@ -533,6 +536,10 @@ def simulate(
     if duration is None:
         duration = time_law.duration + 2.0
     n_steps = int(round(duration / period))
+    if n_steps < 1:
+        raise ValueError(
+            f"duration = {duration!r} s is shorter than one period ({period!r} s)"
+        )
     scaler = OnlineScaler(
         robot, path, time_law, kp, kv, period, use_filter=use_filter, guard=guard
     )
