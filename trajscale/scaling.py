@@ -218,7 +218,9 @@ class OnlineScaler:
             np.asarray(jump_tolerance, dtype=float), (n,)
         ).copy()
         self.fault_limit = int(fault_limit)
-        self._v_plausible = 10.0 * robot.velocity_limit
+        self._jump_tolerance = self.jump_tolerance.tolist()
+        self._v_plausible = (10.0 * robot.velocity_limit).tolist()
+        self._tau_max_l = robot.torque_limit.tolist()
         self._q_last: np.ndarray | None = None  # last state used, and when
         self._q_dot_last: np.ndarray | None = None
         self._k_last = -1
@@ -283,10 +285,11 @@ class OnlineScaler:
             status = 0
         self._bounds = bounds
         tau_cmd = path_torque(kbe.b1, kbe.b2, u)
-        if not np.all(np.isfinite(tau_cmd)):
+        torques = tau_cmd.tolist()  # Python floats: cheaper than NumPy here
+        if not all(map(math.isfinite, torques)):
             raise FloatingPointError("non-finite torque")  # -> INTERNAL_ERROR
         tau = np.minimum(np.maximum(tau_cmd, self._tau_min), self._tau_max)
-        if np.any(tau != tau_cmd):
+        if any(abs(a) > m for a, m in zip(torques, self._tau_max_l, strict=True)):
             flags |= ScalerStatus.TORQUE_SATURATED
         if status & _INFEASIBLE:
             flags |= ScalerStatus.INFEASIBLE
@@ -351,7 +354,11 @@ class OnlineScaler:
         return ScalerStatus.MISSED_PERIOD
 
     def _screen(self, q, q_dot) -> tuple[np.ndarray, np.ndarray, int]:
-        """The state to use, and the flags of a bad or jumping measurement."""
+        """The state to use, and the flags of a bad or jumping measurement.
+
+        The checks run over Python floats: NumPy's reductions (``all``,
+        ``any``) cost microseconds each on arrays this small.
+        """
         n = self.robot.n
         flags = 0
         try:
@@ -359,16 +366,22 @@ class OnlineScaler:
             q_dot = np.asarray(q_dot, dtype=float)
             if q.shape != (n,) or q_dot.shape != (n,):
                 raise ValueError("wrong size")
-            finite = np.all(np.isfinite(q)) and np.all(np.isfinite(q_dot))
-            if not finite or np.any(np.abs(q_dot) > self._v_plausible):
+            ql, vl = q.tolist(), q_dot.tolist()
+            plausible = zip(vl, self._v_plausible, strict=True)
+            if not (
+                all(map(math.isfinite, ql)) and all(-m <= v <= m for v, m in plausible)
+            ):
                 flags = ScalerStatus.BAD_MEASUREMENT
         except (TypeError, ValueError):
             flags = ScalerStatus.BAD_MEASUREMENT
         if not flags:
             # Against the last state propagated, or, for the first sample,
             # against the path's start: the robot must begin on its path.
-            predicted = self._predicted()[0]
-            if np.any(np.abs(q - predicted) > self.jump_tolerance):
+            predicted = self._predicted()[0].tolist()
+            if any(
+                abs(a - b) > tol
+                for a, b, tol in zip(ql, predicted, self._jump_tolerance, strict=True)
+            ):
                 flags = ScalerStatus.JUMP
         if flags:
             self._bad_run += 1
