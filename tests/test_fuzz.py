@@ -35,7 +35,7 @@ from hypothesis import strategies as st
 from trajscale import Bounds, TrajscaleError, VSFilter
 from trajscale._resources import configs_dir
 from trajscale.config import Config
-from trajscale.scaling import simulate
+from trajscale.scaling import run_config
 
 CONFIGS = sorted(configs_dir().glob("*.yaml"))
 
@@ -187,20 +187,8 @@ def short_run(cfg: Config, scenario, *, noise: bool, use_filter: bool):
         SHORT_PERIODS,
         max(1, SHORT_PLANT_STEPS // plant_steps),
     )
-    guard = cfg.filter.guard
-    return simulate(
-        scenario.robot,
-        scenario.path,
-        scenario.time_law,
-        kp=scenario.kp,
-        kv=scenario.kv,
-        period=period,
-        duration=periods * period,
-        max_step=sim.max_step,
-        noise=sim.noise if noise else None,
-        use_filter=use_filter and cfg.filter.enabled,
-        guard=False if guard is None else dict(guard) or True,
-        velocity_saturation=sim.velocity_saturation,
+    return run_config(
+        cfg, scenario, use_filter=use_filter, noise=noise, duration=periods * period
     )
 
 

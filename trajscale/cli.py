@@ -91,14 +91,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _run(args) -> int:
     from .config import load_config
-    from .scaling import scale_trajectory
+    from .scaling import run_config
 
     cfg = load_config(args.config)
     use_filter = cfg.filter.enabled and not args.no_filter
     _check_viz(args)  # a missing package fails before the simulation, not after
+    scenario = cfg.build()
     bar = _ProgressBar(sys.stderr)
-    result = scale_trajectory(
-        cfg, use_filter=use_filter, noise=args.noise, progress=bar
+    result = run_config(
+        cfg, scenario, use_filter=use_filter, noise=args.noise, progress=bar
     )
     bar.close()
     m = result.metrics
@@ -113,7 +114,7 @@ def _run(args) -> int:
     if args.out:
         _write_series(args.out, result)
     if args.html or args.plots:
-        _write_viz(args, cfg, label, result, use_filter)
+        _write_viz(args, cfg, scenario, label, result, use_filter)
     return 0
 
 
@@ -128,16 +129,16 @@ def _check_viz(args) -> None:
         import_matplotlib()
 
 
-def _write_viz(args, cfg, label: str, result, use_filter: bool) -> None:
+def _write_viz(args, cfg, scenario, label: str, result, use_filter: bool) -> None:
     """The replay (with the unscaled comparison run) and the figures."""
-    from .scaling import scale_trajectory
+    from .scaling import run_config
     from .viz import write_figures, write_replay
 
     runs = [result]
     if args.html and use_filter:
         bar = _ProgressBar(sys.stderr)
         runs.append(
-            scale_trajectory(cfg, use_filter=False, noise=args.noise, progress=bar)
+            run_config(cfg, scenario, use_filter=False, noise=args.noise, progress=bar)
         )
         bar.close()
     title = f"{label} ({result.robot.name})" + (", with noise" if args.noise else "")

@@ -166,6 +166,16 @@ class FilterConfig:
     enabled: bool = True
     guard: Mapping[str, Any] | None = field(default_factory=dict)
 
+    @property
+    def guard_option(self) -> bool | dict:
+        """``guard`` as :func:`trajscale.simulate` takes it.
+
+        ``False``, ``True`` for the defaults, or a dict of options.
+        """
+        if self.guard is None:
+            return False
+        return dict(self.guard) or True
+
 
 @dataclass(frozen=True)
 class Scenario:

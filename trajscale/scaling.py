@@ -720,7 +720,31 @@ def scale_trajectory(
     from .config import Config, load_config
 
     cfg = config if isinstance(config, Config) else load_config(config)
-    scenario = cfg.build()
+    return run_config(
+        cfg, cfg.build(), use_filter=use_filter, noise=noise, progress=progress
+    )
+
+
+def run_config(
+    cfg,
+    scenario,
+    *,
+    use_filter: bool = True,
+    noise: bool = False,
+    duration: float | None = None,
+    progress=None,
+) -> ScalingResult:
+    """Simulate an already built config (``scenario = cfg.build()``).
+
+    Args:
+        cfg: The :class:`~trajscale.config.Config`.
+        scenario: What ``cfg.build()`` returned (robot, path, time-law, gains).
+        use_filter: Scale the time-law; ``False`` runs the unscaled reference.
+        noise: Add the config's measurement noise.
+        duration: Simulated time [s]; default: the config's.
+        progress: Called with the fraction done.
+    """
+    sim = cfg.simulation
     return simulate(
         scenario.robot,
         scenario.path,
@@ -728,11 +752,11 @@ def scale_trajectory(
         kp=scenario.kp,
         kv=scenario.kv,
         period=cfg.controller.period,
-        duration=cfg.simulation.duration,
-        max_step=cfg.simulation.max_step,
-        noise=cfg.simulation.noise if noise else None,
-        use_filter=use_filter,
-        guard=False if cfg.filter.guard is None else dict(cfg.filter.guard) or True,
-        velocity_saturation=cfg.simulation.velocity_saturation,
+        duration=sim.duration if duration is None else duration,
+        max_step=sim.max_step,
+        noise=sim.noise if noise else None,
+        use_filter=use_filter and cfg.filter.enabled,
+        guard=cfg.filter.guard_option,
+        velocity_saturation=sim.velocity_saturation,
         progress=progress,
     )
