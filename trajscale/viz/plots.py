@@ -291,50 +291,56 @@ def _clip_to(ax, data: np.ndarray, limit: float, factor: float) -> None:
 
 
 def _draw_torque(fig, run, heading) -> None:
-    robot = run.robot
-    units = _joint_units(robot)
-    axes = _joint_rows(fig, robot.n)
-    for j, ax in enumerate(axes):
-        unit = units[j][2]
-        limit = float(robot.torque_limit[j])
-        ax.plot(
-            run.t,
-            run.tau_cmd[:, j],
-            color=_COMMANDED,
-            lw=0.9,
-            alpha=0.8,
-            label="commanded, before saturation",
-        )
-        ax.plot(run.t, run.tau[:, j], color=_ACTUAL, lw=1.2, label="applied")
-        _limits(ax, limit, unit, "torque limit", _joint_label(robot, j))
-        _clip_to(ax, np.r_[run.tau_cmd[:, j], run.tau[:, j]], limit, TORQUE_RANGE)
-        ax.set_ylabel(f"tau{j + 1} [{unit}]")
-        ax.grid(alpha=0.3)
-    fig.suptitle(f"{heading}\nJoint torques and their limits")
-    _legend_below(fig, axes[0])
+    _draw_joints(
+        fig,
+        run,
+        f"{heading}\nJoint torques and their limits",
+        limits=run.robot.torque_limit,
+        unit_index=2,
+        symbol="tau",
+        limit_name="torque limit",
+        first=(run.tau_cmd, "-", _COMMANDED, 0.9, 0.8, "commanded, before saturation"),
+        second=(run.tau, "applied"),
+    )
 
 
 def _draw_velocity(fig, run, heading) -> None:
+    _draw_joints(
+        fig,
+        run,
+        f"{heading}\nJoint velocities and their limits",
+        limits=run.robot.velocity_limit,
+        unit_index=1,
+        symbol="qdot",
+        limit_name="velocity limit",
+        first=(run.q_dot_d, "--", _DESIRED, 0.9, 1.0, "desired"),
+        second=(run.q_dot, "actual"),
+    )
+
+
+def _draw_joints(
+    fig, run, title, *, limits, unit_index, symbol, limit_name, first, second
+) -> None:
+    """One panel per joint, two series against the joint's symmetric limit.
+
+    ``first`` is ``(data, line style, colour, width, alpha, label)``,
+    ``second`` ``(data, label)``, drawn as the actual one.
+    """
     robot = run.robot
     units = _joint_units(robot)
     axes = _joint_rows(fig, robot.n)
+    data, style, color, lw, alpha, label = first
+    actual, actual_label = second
     for j, ax in enumerate(axes):
-        unit = units[j][1]
-        limit = float(robot.velocity_limit[j])
-        ax.plot(
-            run.t,
-            run.q_dot_d[:, j],
-            "--",
-            color=_DESIRED,
-            lw=0.9,
-            label="desired",
-        )
-        ax.plot(run.t, run.q_dot[:, j], color=_ACTUAL, lw=1.2, label="actual")
-        _limits(ax, limit, unit, "velocity limit", _joint_label(robot, j))
-        _clip_to(ax, np.r_[run.q_dot_d[:, j], run.q_dot[:, j]], limit, TORQUE_RANGE)
-        ax.set_ylabel(f"qdot{j + 1} [{unit}]")
+        unit = units[j][unit_index]
+        limit = float(limits[j])
+        ax.plot(run.t, data[:, j], style, color=color, lw=lw, alpha=alpha, label=label)
+        ax.plot(run.t, actual[:, j], color=_ACTUAL, lw=1.2, label=actual_label)
+        _limits(ax, limit, unit, limit_name, _joint_label(robot, j))
+        _clip_to(ax, np.r_[data[:, j], actual[:, j]], limit, TORQUE_RANGE)
+        ax.set_ylabel(f"{symbol}{j + 1} [{unit}]")
         ax.grid(alpha=0.3)
-    fig.suptitle(f"{heading}\nJoint velocities and their limits")
+    fig.suptitle(title)
     _legend_below(fig, axes[0])
 
 
