@@ -217,25 +217,6 @@ class CartesianLine(CartesianPath):
     def point(self, x):
         return self.start + self._dir * x
 
-    @classmethod
-    def from_config(
-        cls,
-        end,
-        q_start,
-        start=None,
-        frame=None,
-        orientation="fixed",
-        samples=100,
-        tolerance=1e-4,
-        *,
-        robot,
-        base=None,
-    ):
-        """From YAML; ``robot`` and ``base`` come from the config."""
-        return cls(
-            robot, end, q_start, start, frame, orientation, samples, tolerance, base
-        )
-
 
 class CartesianCircle(CartesianPath):
     """The tool goes round a circle, ``x`` its travelled arc length [m].
@@ -300,39 +281,6 @@ class CartesianCircle(CartesianPath):
         a = x / self.radius
         return self.center + self.radius * (
             math.cos(a) * self._u + math.sin(a) * self._v
-        )
-
-    @classmethod
-    def from_config(
-        cls,
-        center,
-        radius,
-        normal,
-        q_start,
-        start_direction=None,
-        turns=1.0,
-        frame=None,
-        orientation="fixed",
-        samples=120,
-        tolerance=1e-4,
-        *,
-        robot,
-        base=None,
-    ):
-        """From YAML; ``robot`` and ``base`` come from the config."""
-        return cls(
-            robot,
-            center,
-            radius,
-            normal,
-            q_start,
-            start_direction,
-            turns,
-            frame,
-            orientation,
-            samples,
-            tolerance,
-            base,
         )
 
 

@@ -488,14 +488,13 @@ def _line_of(lines: Mapping[str, int], key: str | None) -> int | None:
 def _build(registry: Mapping[str, type], spec: Mapping[str, Any], **context):
     """An instance of ``registry[spec["type"]]`` from the other keys of ``spec``.
 
-    Classes with a ``from_config`` get the ``context`` they ask for (the
-    robot, its base placement).
+    The class's ``from_config`` is used where it has one, the class itself
+    otherwise; either gets the ``context`` it asks for by name (the robot,
+    its base placement).
     """
     cls = registry[spec["type"]]
     params = {k: v for k, v in spec.items() if k != "type"}
-    factory = getattr(cls, "from_config", None)
-    if factory is None:
-        return cls(**params)
+    factory = getattr(cls, "from_config", None) or cls
     accepted = inspect.signature(factory).parameters
     return factory(**params, **{k: v for k, v in context.items() if k in accepted})
 
