@@ -1,8 +1,9 @@
-"""The computed-torque controller of the paper, eq. (8), with saturation.
+"""The computed-torque controller of the paper, eq. (8).
 
 ``tau = H(q_d) qddot_d + c(q_d, qdot_d) + F qdot_d + g(q_d) + Kp e + Kv edot``
 with ``e = q_d - q``, ``edot = qdot_d - qdot``; the output is then saturated
-to the joint torque limits.
+to the joint torque limits (:meth:`trajscale.OnlineScaler.update` does it,
+once per period).
 
 Along a path the same torque is ``b1 xddot + b2`` (9), with ``b1``, ``b2``
 from :class:`~trajscale.bounds.BoundsEstimator`; :func:`path_torque` uses that
@@ -73,7 +74,3 @@ class ComputedTorque:
             + self.kp * (q_d - q)
             + self.kv * (q_dot_d - q_dot)
         )
-
-    def saturated(self, tau: np.ndarray) -> np.ndarray:
-        """``tau`` clipped to the torque limits [N or N m]."""
-        return self.robot.clipped_torque(tau)

@@ -167,10 +167,6 @@ class Robot:
             return angular
         return tuple(f"{a}|{b}" for a, b in zip(linear, angular, strict=True))
 
-    def clipped_torque(self, tau: np.ndarray) -> np.ndarray:
-        """``tau`` saturated to the torque limits [N or N m]."""
-        return np.clip(tau, -self.torque_limit, self.torque_limit)
-
 
 # --------------------------------------------------------------------------
 # The registry of example-robot-data arms (data, in robots/).
