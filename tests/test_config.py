@@ -10,7 +10,7 @@ import yaml
 
 from trajscale import ConfigError, PathError, RobotModelError, load_config
 from trajscale._resources import configs_dir
-from trajscale.config import parse_number
+from trajscale.config import Config, parse_number
 
 PAPER = configs_dir() / "paper_xy.yaml"
 
@@ -306,3 +306,38 @@ def test_plant_that_does_not_fit_the_robot_is_a_build_error(
     with pytest.raises(ConfigError, match=match) as info:
         cfg.build()
     assert info.value.key == key and info.value.line
+
+
+def test_the_json_schema_validates_the_catalogue_and_refuses_what_we_refuse(
+    tmp_path,
+):
+    """``trajscale schema FILE``: what an editor checks a config against."""
+    import json
+
+    import jsonschema
+
+    from trajscale.cli import main
+
+    assert main(["schema", str(tmp_path / "s.json")]) == 0
+    schema = json.loads((tmp_path / "s.json").read_text())
+    jsonschema.Draft202012Validator.check_schema(schema)
+    check = jsonschema.Draft202012Validator(schema)
+    for f in sorted(configs_dir().glob("*.yaml")):
+        data = yaml.safe_load(f.read_text())
+        assert not list(check.iter_errors(data)), f.name
+        load_config(f)  # and so do we
+    for mutate in (
+        lambda d: d["controller"].update(kpp=1),
+        lambda d: d["path"].update(type="elipse"),
+        lambda d: d["path"].update(axis_c=[1, 2]),
+        lambda d: d["simulation"].update(max_step=-1),
+        lambda d: d["filter"].update(guard="yes"),
+        lambda d: d["robot"].update(limits={"acceleration": 0}),
+    ):
+        data = paper_dict()
+        mutate(data)
+        assert list(check.iter_errors(data)), "the schema lets it through"
+        with pytest.raises(ConfigError):
+            Config.from_dict(data)
+    described = schema["$defs"]["ControllerConfig"]["properties"]["bandwidth"]
+    assert "natural frequency" in described["description"]

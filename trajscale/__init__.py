@@ -38,6 +38,7 @@ _LAZY = {
     "Ellipse": "path",
     "JerkFilter": "jerkfilter",
     "JerkStatus": "jerkfilter",
+    "JointTrajectory": "trajectory",
     "LimitMargins": "pathlimits",
     "Linear": "timelaw",
     "Margin": "online",
@@ -57,11 +58,15 @@ _LAZY = {
     "TimeLaw": "timelaw",
     "Trapezoidal": "timelaw",
     "available_robots": "robot",
-    "load_config": "config",
+    "bandwidth_gains": "control",
+    "joint_trajectory": "trajectory",
     "limit_profiles": "robot",
+    "load_config": "config",
     "load_robot": "robot",
+    "read_trajectory": "trajectory",
     "scale_trajectory": "scaling",
     "simulate": "scaling",
+    "write_trajectory": "trajectory",
 }
 
 __all__ = [
@@ -78,6 +83,7 @@ __all__ = [
     "InfeasibleError",
     "JerkFilter",
     "JerkStatus",
+    "JointTrajectory",
     "LimitMargins",
     "Linear",
     "Margin",
@@ -102,12 +108,16 @@ __all__ = [
     "VSFilter",
     "__version__",
     "available_robots",
+    "bandwidth_gains",
     "filter_reference",
+    "joint_trajectory",
     "limit_profiles",
     "load_config",
     "load_robot",
+    "read_trajectory",
     "scale_trajectory",
     "simulate",
+    "write_trajectory",
 ]
 
 
@@ -128,7 +138,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs
     from .bounds import BoundsEstimator
     from .command import Command, ScalerStatus
     from .config import Config, load_config
-    from .control import ComputedTorque
+    from .control import ComputedTorque, bandwidth_gains
     from .jerkfilter import ConstantJerkLimits, JerkFilter, JerkStatus
     from .online import Margin, OnlineScaler
     from .path import Ellipse, Path, Segment, Spline
@@ -137,4 +147,10 @@ if TYPE_CHECKING:  # for type checkers and IDEs
     from .robot import Robot, available_robots, limit_profiles, load_robot
     from .scaling import ScalingResult, scale_trajectory, simulate
     from .timelaw import Linear, PiecewisePolynomial, TimeLaw, Trapezoidal
+    from .trajectory import (
+        JointTrajectory,
+        joint_trajectory,
+        read_trajectory,
+        write_trajectory,
+    )
     from .viability import PathJerkLimits

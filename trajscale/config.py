@@ -2,20 +2,14 @@
 
 A config names a robot, a path, a time-law, the controller and the
 simulation. :func:`load_config` reads it (:mod:`trajscale._yaml`, bounded)
-and validates it against the models below before anything runs: unknown keys
-(with the closest valid name), wrong types, missing fields, non-finite or
-out-of-range numbers (beyond :data:`MAX_MAGNITUDE`), a simulation of no
-period or of too many, all raise :class:`~trajscale.ConfigError` naming the
-key, the file and the line. :meth:`Config.build` then builds the run and
-checks what needs the robot (:mod:`trajscale.scenario`).
-
-Numbers may be written as arithmetic on ``pi`` and ``e`` (``2*pi``,
-``pi/12``); they are parsed, never ``eval``-ed. The ``type`` of a path or a
-time-law picks the class of that name, whose parameters are the section's
-keys. :func:`json_schema` (``trajscale schema``) gives editors the schema:
-``robot: {urdf: prismatic_xy}``, ``path: {type: ellipse, center: [0.4, 0],
-axis_a: [-0.4, 0], axis_b: [0, 0.8]}``, ``time_law: {type: linear, rate:
-1.0, x_final: 2*pi}``, ``controller: {bandwidth: 50}`` are a config.
+and validates it before anything runs: unknown keys (with the closest valid
+name), wrong types, missing fields, non-finite or out-of-range numbers, a
+simulation of no period or of too many raise :class:`~trajscale.ConfigError`
+naming the key, the file and the line. Numbers may be arithmetic on ``pi``
+and ``e`` (``2*pi``), parsed, never ``eval``-ed; a path's or time-law's
+``type`` picks the class whose parameters are its keys. :meth:`Config.build`
+builds the run (:mod:`trajscale.scenario`); :func:`json_schema` (``trajscale
+schema``) gives editors the schema.
 """
 
 from __future__ import annotations
@@ -30,7 +24,6 @@ import re
 from collections.abc import Mapping
 from typing import Annotated, Any, Literal
 
-import numpy as np
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -52,7 +45,13 @@ from ._files import InputFileError, read_capped
 from ._numbers import parse_number
 from ._yaml import YamlLoadError, load_yaml
 from .exceptions import ConfigError
-from .plant import NOISE_DISTRIBUTIONS, MeasurementNoise, Payload, PlantMismatch
+from .plant import (
+    NOISE_DISTRIBUTIONS,
+    MeasurementNoise,
+    Payload,
+    PlantMismatch,
+    inertia_problem,
+)
 from .scenario import (
     MAX_STEPS_PER_PERIOD,
     PATH_TYPES,
@@ -143,29 +142,38 @@ def _number_schema(positive=False, nonnegative=False, below=0, **_) -> dict:
     return {"anyOf": [number, text]}
 
 
-def _num(**checks):
+def _field(validate, schema: dict, optional: bool = False):
+    """A value ``validate`` checks (``None`` too, if ``optional``)."""
+    if optional:
+        schema = {"anyOf": [schema, {"type": "null"}]}
+
+    def check(value):
+        return None if value is None and optional else validate(value)
+
+    return Annotated[Any, PlainValidator(check), WithJsonSchema(schema)]
+
+
+def _num(optional=False, **checks):
     """A number (arithmetic allowed), with the checks of :func:`_number`."""
-    schema = WithJsonSchema(_number_schema(**checks))
-    return Annotated[float, PlainValidator(lambda v: _number(v, **checks)), schema]
+    return _field(lambda v: _number(v, **checks), _number_schema(**checks), optional)
 
 
 def _nums(keep_scalar=True, **checks):
     """One number or a list of them (one per joint)."""
     one = _number_schema(**checks)
     check = functools.partial(_numbers, keep_scalar=keep_scalar, **checks)
-    schema = {"anyOf": [one, {"type": "array", "items": one, "minItems": 1}]}
-    return Annotated[Any, PlainValidator(check), WithJsonSchema(schema)]
+    return _field(check, {"anyOf": [one, {"type": "array", "items": one}]})
 
 
-def _check(test, message, schema):
-    """A value ``test`` accepts (it returns the value, or ``None`` to refuse)."""
+def _check(test, message: str, schema: dict, optional: bool = False):
+    """A value ``test`` accepts; ``message`` (a format of it) says why not."""
 
     def validate(value):
         if not test(value):
             raise _fail(message.format(value))
         return value
 
-    return Annotated[Any, PlainValidator(validate), WithJsonSchema(schema)]
+    return _field(validate, schema, optional)
 
 
 def _is_int(v) -> bool:
@@ -188,9 +196,10 @@ Text = _check(
     {"type": "string", "minLength": 1},
 )
 Name = _check(
-    lambda v: v is None or (isinstance(v, str) and v.strip()),
+    lambda v: isinstance(v, str) and v.strip(),
     "expected a non-empty string, got {!r}",
-    {"anyOf": [{"type": "string"}, {"type": "null"}]},
+    {"type": "string"},
+    optional=True,
 )
 Flag = _check(
     lambda v: isinstance(v, bool),
@@ -206,7 +215,7 @@ def _vector3(value) -> tuple[float, float, float]:
 
 
 _LIST3 = {"type": "array", "items": _number_schema(), "minItems": 3, "maxItems": 3}
-Vector3 = Annotated[Any, PlainValidator(_vector3), WithJsonSchema(_LIST3)]
+Vector3 = _field(_vector3, _LIST3)
 
 
 def _inertia(value) -> tuple[float, ...]:
@@ -217,17 +226,11 @@ def _inertia(value) -> tuple[float, ...]:
             f"[kg m^2], got {_show(value)}"
         )
     nums = [_number(v, f"[{i}]") for i, v in enumerate(value)]
-    ixx, iyy, izz, ixy, ixz, iyz = nums + [0.0] * (6 - len(nums))
-    matrix = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    a, b, c = moments = np.linalg.eigvalsh(matrix)
-    scale = max(1e-300, float(np.abs(moments).max()))
-    if a < -1e-12 * scale or a + b < c - 1e-9 * scale:
-        raise _fail(
-            "not a physical inertia: principal moments "
-            f"{', '.join(f'{m:.4g}' for m in moments)} kg m^2",
-            "the moments must be >= 0 and each at most the sum of the other two",
-        )
-    return (ixx, iyy, izz, ixy, ixz, iyz)
+    inertia = tuple(nums + [0.0] * (6 - len(nums)))
+    problem = inertia_problem(inertia)
+    if problem:
+        raise _fail(*problem)
+    return inertia
 
 
 def _deep(value, sub: str = "", depth: int = 0):
@@ -247,7 +250,7 @@ _DEEP = {
     "anyOf": [*_number_schema()["anyOf"], {"type": "array"}, {"type": "object"}],
     "description": "a number, or a list of numbers (nested for points)",
 }
-Deep = Annotated[Any, PlainValidator(_deep), WithJsonSchema(_DEEP)]
+Deep = _field(_deep, _DEEP)
 
 
 def _either(first, first_tag: str, test, second, second_tag: str):
@@ -359,7 +362,7 @@ class _Limits(_Section):
 
 
 Limits = Annotated[
-    _either(Text, "profile", lambda v: isinstance(v, str), _Limits, "limits"),
+    _either(Text, "#name", lambda v: isinstance(v, str), _Limits, "#limits"),
     AfterValidator(lambda v: {"profile": v} if isinstance(v, str) else _as_dict(v)),
 ]
 Gains, Positives = _nums(False, nonnegative=True), _nums(False, positive=True)
@@ -440,20 +443,17 @@ def _distribution(value) -> str:
     return value
 
 
-_ONE_OF = WithJsonSchema({"enum": list(NOISE_DISTRIBUTIONS)})
-
-
 class _Noise(_Section):
     """Measurement noise (``--noise``): half-widths, or standard deviations."""
 
-    distribution: Annotated[str, PlainValidator(_distribution), _ONE_OF] = "uniform"
-    q: NonNeg = Field(0.0, description="on the positions [m or rad]")
-    q_dot: NonNeg = Field(0.0, description="on the velocities [m/s or rad/s]")
     seed: _check(
         lambda v: _is_int(v) and v >= 0,
         "expected an integer >= 0, got {!r}",
         {"type": "integer", "minimum": 0},
     ) = 0
+    distribution: _field(_distribution, {"enum": list(NOISE_DISTRIBUTIONS)}) = "uniform"
+    q: NonNeg = Field(0.0, description="on the positions [m or rad]")
+    q_dot: NonNeg = Field(0.0, description="on the velocities [m/s or rad/s]")
 
 
 class _Payload(_Section):
@@ -461,9 +461,9 @@ class _Payload(_Section):
 
     mass: Pos = Field(description="[kg]")
     com: Vector3 = (0.0, 0.0, 0.0)
-    inertia: Annotated[
-        Any, PlainValidator(_inertia), WithJsonSchema({"type": "array", "items": {}})
-    ] = Field((0.0,) * 6, description="[ixx, iyy, izz(, ixy, ixz, iyz)] [kg m^2]")
+    inertia: _field(_inertia, {"type": "array"}) = Field(
+        (0.0,) * 6, description="[ixx, iyy, izz(, ixy, ixz, iyz)] [kg m^2]"
+    )
     frame: Text = None
 
 
@@ -496,7 +496,9 @@ class SimulationConfig(_Section):
     number, or one per joint).
     """
 
-    duration: Pos = Field(None, description="[s]; default the time-law's + 2 s")
+    duration: _num(positive=True, optional=True) = Field(
+        None, description="[s]; default (or null) the time-law's + 2 s"
+    )
     max_step: Pos = Field(1e-4, description="Runge-Kutta step of the plant [s]")
     velocity_saturation: Flag = True
     noise: Annotated[_Noise, AfterValidator(lambda m: MeasurementNoise(**dict(m)))] = (
@@ -561,7 +563,7 @@ class FilterConfig(_Section):
 
     enabled: Flag = True
     guard: Annotated[
-        _either(Flag, "flag", lambda v: isinstance(v, bool), _Guard, "options"),
+        _either(Flag, "#flag", lambda v: isinstance(v, bool), _Guard, "#options"),
         AfterValidator(lambda v: v if isinstance(v, bool) else _as_dict(v)),
         AfterValidator(lambda v: {} if v is True else None if v is False else v),
     ] = Field(default_factory=dict)
@@ -590,8 +592,6 @@ class Config(_Section):
         source: The file it was read from, if any.
     """
 
-    name: Text = Field("", description="shown with the metrics and replays")
-    description: Annotated[str, BeforeValidator(str)] = ""
     robot_entry: RobotConfig = Field(None, alias="robot")
     members: tuple[MemberConfig, ...] = Field(
         None, alias="robots", description="several robots on one path parameter"
@@ -601,6 +601,8 @@ class Config(_Section):
     simulation: SimulationConfig = Field(default_factory=SimulationConfig)
     filter: FilterConfig = Field(default_factory=FilterConfig)
     time_law: TimeLawSection
+    name: Text = Field("", description="shown with the metrics and replays")
+    description: Annotated[str, BeforeValidator(str)] = ""
     _source: str | None = PrivateAttr(None)
     _lines: dict = PrivateAttr(default_factory=dict)
 
@@ -661,25 +663,13 @@ class Config(_Section):
                 raise _fail(what, key=f"robots[{i}].name")
         return self
 
-    @property
-    def robots(self) -> tuple[RobotConfig, ...]:
-        """Every robot: the one of ``robot:``, or those of ``robots:``."""
-        return (self.robot_entry,) if self.members is None else self.members
-
-    @property
-    def robot(self) -> RobotConfig:
-        """The (first) robot."""
-        return self.robots[0]
-
-    @property
-    def source(self) -> str | None:
-        """The file the config was read from, if any."""
-        return self._source
-
-    @property
-    def lines(self) -> dict[str, int]:
-        """The line of every key of the file, as dotted paths."""
-        return self._lines
+    robots = property(
+        lambda self: (self.robot_entry,) if self.members is None else self.members,
+        doc="Every robot: the one of ``robot:``, or those of ``robots:``.",
+    )
+    robot = property(lambda self: self.robots[0], doc="The (first) robot.")
+    source = property(lambda self: self._source, doc="The file read, if any.")
+    lines = property(lambda self: self._lines, doc="The line of every key.")
 
     @classmethod
     def from_dict(cls, data: Any, source: str | None = None, lines=None) -> Config:
@@ -718,13 +708,18 @@ class Config(_Section):
 
 #: Sections that are tagged unions, and the registries of their tags.
 _UNIONS = {"path": PATH_TYPES, "time_law": TIME_LAW_TYPES}
-_TAGS = {*PATH_TYPES, *TIME_LAW_TYPES, "flag", "options", "profile", "limits"}
+_TAGS = {"#name", "#limits", "#flag", "#options"}  # those of _either
 
 
 def _config_error(exc: ValidationError, source, lines) -> ConfigError:
     """The first error pydantic found, in our words, with key, file, line."""
     err = exc.errors(include_url=False)[0]
-    loc = [p for i, p in enumerate(err["loc"]) if not (i and p in _TAGS)]
+    loc = err["loc"]
+    loc = [
+        p
+        for i, p in enumerate(loc)
+        if p not in _TAGS and not (i and p in _UNIONS.get(loc[i - 1], ()))
+    ]
     key = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in loc)
     key, kind, ctx, hint = key.lstrip("."), err["type"], err.get("ctx") or {}, None
     section, value = (loc[-1] if loc else None), err["input"]

@@ -106,6 +106,25 @@ class Payload:
         return pin.Inertia(float(self.mass), np.asarray(self.com, dtype=float), rot)
 
 
+def inertia_problem(inertia) -> tuple[str, str] | None:
+    """Why ``(ixx, iyy, izz, ixy, ixz, iyz)`` [kg m^2] is not a body's inertia.
+
+    ``(message, hint)``, or ``None`` for a physical one: positive
+    semi-definite, its principal moments within the triangle inequality.
+    """
+    ixx, iyy, izz, ixy, ixz, iyz = inertia
+    matrix = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    a, b, c = moments = np.linalg.eigvalsh(matrix)
+    scale = max(1e-300, float(np.abs(moments).max()))
+    if a >= -1e-12 * scale and a + b >= c - 1e-9 * scale:
+        return None
+    return (
+        "not a physical inertia: principal moments "
+        f"{', '.join(f'{m:.4g}' for m in moments)} kg m^2",
+        "the moments must be >= 0 and each at most the sum of the other two",
+    )
+
+
 @dataclass(frozen=True)
 class PlantMismatch:
     """How the simulated plant differs from the scaler's model.
