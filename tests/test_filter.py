@@ -575,7 +575,7 @@ def test_infeasible_is_exactly_an_empty_interval_or_a_bound_broken(
     T, hi = 1e-3, lo + width
     f = VSFilter(T, 0.0, share * vmax)
     u = f.step(r, r_dot, Bounds(lo, hi, 0.0, vmax))
-    rounding = 1e-12 * max(vmax, T * abs(lo), T * abs(hi))  # the law's, documented
+    rounding = 1e-12 * vmax  # the law's, documented
     broken = not lo <= u <= hi or f.x_dot > vmax + rounding
     expected = hi < lo or broken
     assert bool(f.status & FilterStatus.INFEASIBLE) == expected, (u, f.x_dot)

@@ -239,7 +239,7 @@ def feedback_problem(
             x=x,
             gain="kv",
             message=f"the feedback loop is unstable at the control period of "
-            f"{period:g} s: the mode of {who} grows {worst_rho:.4g} times a "
+            f"{period:g} s: the mode of {who} grows {worst_rho:.4f} times a "
             f"period at x = {x:.4g} (the lightest mode's inertia, the least "
             f"eigenvalue of H, is {lightest:.3g} there)",
             hint=(

@@ -338,6 +338,11 @@ class VSFilter:
         if status:
             if status < 0:
                 raise ValueError(f"{bounds!r}: a bound is NaN")
+            if vlo == _INF:  # no finite velocity is allowed
+                raise ValueError(
+                    f"{bounds!r}: a velocity floor of +inf would take the state "
+                    f"beyond +-{_MAX_ABS:g}"
+                )
             if status & _VEL_EMPTY:
                 vhi = vlo
         T = self._dt
