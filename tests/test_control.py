@@ -174,7 +174,7 @@ def test_the_default_bandwidth_is_within_twice_the_hand_tuned_path_error(name):
     sc = cfg.build()
     assert all(sc.inertia_weighted)
     kp, kv = HAND_TUNED[name]
-    common = dict(duration=cfg.simulation.duration, guard=True)
+    common = dict(duration=1.0, guard=True)  # the motion and its stop: e_max
     hand = simulate(sc.robot, sc.path, sc.time_law, kp=kp, kv=kv, **common)
     band = simulate(sc.robot, sc.path, sc.time_law, **sc.gains, **common)
     assert band.metrics["e_max"] <= 2.0 * hand.metrics["e_max"]
