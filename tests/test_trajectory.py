@@ -125,6 +125,13 @@ def test_cli_writes_the_trajectory(tmp_path, capsys):
     assert main(argv) == 0
     assert "joint trajectory, 100 points" in capsys.readouterr().out
     assert read_trajectory(out).joint_names == ["joint_x", "joint_y"]
+    # At the control period: the run's q_d and q_dot_d, as scale_trajectory
+    # gives them, and its time stamps.
+    assert main(["run", str(cfg), "--trajectory", str(tmp_path / "t.json")]) == 0
+    back, res = read_trajectory(tmp_path / "t.json"), scale_trajectory(cfg)
+    np.testing.assert_allclose(back.positions, res.q_d, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(back.velocities, res.q_dot_d, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(back.t, np.arange(200) * 1e6 / 1e9)
     assert main(["run", str(cfg), "--trajectory", str(tmp_path / "t.txt")]) == 2
     assert "cannot tell the format" in capsys.readouterr().err
 
