@@ -75,6 +75,7 @@ def timed_run(cfg, scenario) -> tuple[dict, float]:
         scenario.kp,
         scenario.kv,
         T,
+        inertia_weighted=scenario.inertia_weighted,
         guard=cfg.filter.guard_option,
         third_order=dict(cfg.filter.third_order),
     )
