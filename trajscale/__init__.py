@@ -35,12 +35,18 @@ _LAZY = {
     "Command": "command",
     "ComputedTorque": "control",
     "Config": "config",
+    "ConstantJerkLimits": "jerkfilter",
     "Ellipse": "path",
+    "JerkFilter": "jerkfilter",
+    "JerkStatus": "jerkfilter",
+    "JointTrajectory": "trajectory",
+    "LimitMargins": "pathlimits",
     "Linear": "timelaw",
     "Margin": "online",
     "MeasurementNoise": "plant",
     "OnlineScaler": "online",
     "Path": "path",
+    "PathJerkLimits": "viability",
     "Payload": "plant",
     "PiecewisePolynomial": "timelaw",
     "Plant": "plant",
@@ -55,12 +61,17 @@ _LAZY = {
     "TimeLaw": "timelaw",
     "Trapezoidal": "timelaw",
     "available_robots": "robot",
+    "bandwidth_gains": "control",
+    "joint_trajectory": "trajectory",
+    "limit_profiles": "robot",
     "load_config": "config",
     "load_robot": "robot",
     "load_sweep": "sweeps",
+    "read_trajectory": "trajectory",
     "scale_trajectory": "scaling",
     "simulate": "scaling",
     "sweep": "sweeps",
+    "write_trajectory": "trajectory",
 }
 
 __all__ = [
@@ -70,16 +81,22 @@ __all__ = [
     "ComputedTorque",
     "Config",
     "ConfigError",
+    "ConstantJerkLimits",
     "Ellipse",
     "FilterStatus",
     "FilterTrace",
     "InfeasibleError",
+    "JerkFilter",
+    "JerkStatus",
+    "JointTrajectory",
+    "LimitMargins",
     "Linear",
     "Margin",
     "MeasurementNoise",
     "OnlineScaler",
     "Path",
     "PathError",
+    "PathJerkLimits",
     "Payload",
     "PiecewisePolynomial",
     "Plant",
@@ -98,13 +115,18 @@ __all__ = [
     "VSFilter",
     "__version__",
     "available_robots",
+    "bandwidth_gains",
     "filter_reference",
+    "joint_trajectory",
+    "limit_profiles",
     "load_config",
     "load_robot",
     "load_sweep",
+    "read_trajectory",
     "scale_trajectory",
     "simulate",
     "sweep",
+    "write_trajectory",
 ]
 
 
@@ -125,11 +147,20 @@ if TYPE_CHECKING:  # for type checkers and IDEs
     from .bounds import BoundsEstimator
     from .command import Command, ScalerStatus
     from .config import Config, load_config
-    from .control import ComputedTorque
+    from .control import ComputedTorque, bandwidth_gains
+    from .jerkfilter import ConstantJerkLimits, JerkFilter, JerkStatus
     from .online import Margin, OnlineScaler
     from .path import Ellipse, Path, Segment, Spline
+    from .pathlimits import LimitMargins
     from .plant import MeasurementNoise, Payload, Plant, PlantMismatch
-    from .robot import Robot, available_robots, load_robot
+    from .robot import Robot, available_robots, limit_profiles, load_robot
     from .scaling import ScalingResult, scale_trajectory, simulate
     from .sweeps import Sweep, SweepResult, load_sweep, sweep
     from .timelaw import Linear, PiecewisePolynomial, TimeLaw, Trapezoidal
+    from .trajectory import (
+        JointTrajectory,
+        joint_trajectory,
+        read_trajectory,
+        write_trajectory,
+    )
+    from .viability import PathJerkLimits

@@ -7,7 +7,7 @@ next; the joint accelerations and torques a robot is sent jump with it. A
 jerk ``xdddot`` held over each period, and keeps, besides the velocity and
 acceleration bounds, jerk bounds that may depend on the state. It knows
 nothing about robots: the bounds come from a :class:`JerkLimits` object,
-for a robot :class:`trajscale.jerkbounds.PathJerkLimits`.
+for a robot :class:`trajscale.viability.PathJerkLimits`.
 
 Each period:
 
@@ -40,6 +40,8 @@ import enum
 import math
 from typing import Protocol
 
+from .filter import flag_names
+
 __all__ = ["ConstantJerkLimits", "JerkFilter", "JerkLimits", "JerkStatus"]
 
 _MAX_ABS = 1e100
@@ -49,8 +51,8 @@ class JerkStatus(enum.IntFlag):
     """What the jerk filter met and did at one step; ``OK`` (0) normally.
 
     The bits are disjoint from :class:`trajscale.FilterStatus`'s but for
-    ``RDOT_SATURATED``, which means the same, so a run's status series can
-    hold either.
+    ``RDOT_SATURATED`` and ``LIMIT_CONFLICT``, which mean the same, so a run's
+    status series can hold either. ``str()`` gives the names.
     """
 
     OK = 0
@@ -75,6 +77,9 @@ class JerkStatus(enum.IntFlag):
     LIMIT_CONFLICT = 8192
     #: Either of the bits that mean a limit could not be held.
     INFEASIBLE = JERK_EMPTY | LIMIT_CONFLICT
+
+    def __str__(self) -> str:
+        return flag_names(self)
 
 
 class LocalLimits(Protocol):
@@ -253,6 +258,16 @@ class JerkFilter:
             status |= JerkStatus.RDOT_SATURATED
         elif r_dot < 0.0:
             r_dot, r_ddot, status = 0.0, 0.0, status | JerkStatus.RDOT_SATURATED
+        # The viable top a period ahead, where it is below the velocity bound,
+        # is the nominal law's ceiling (and, outrun, its target): it then
+        # rides the look-ahead's wall instead of bouncing off it.
+        x_ahead = x + T * v
+        top = limits.viable_velocity(x_ahead)
+        v_ceiling = min(v_max, max(top, v))
+        if outrun and top < r_dot:
+            h = 1e-6 * (abs(x_ahead) + 1.0)
+            slope = (limits.viable_velocity(x_ahead + h) - top) / h
+            r_dot, r_ddot = top, slope * v
         j_lo, j_hi = here.jerk_bounds(v, a)
         if j_lo > j_hi:
             status |= JerkStatus.JERK_EMPTY
@@ -285,7 +300,7 @@ class JerkFilter:
         elif outrun:
             nominal = self._nominal_velocity(r_dot, r_ddot, *bounds)
         else:
-            nominal = self._nominal(r, r_dot, r_ddot, v_max, *bounds)
+            nominal = self._nominal(r, r_dot, r_ddot, v_ceiling, *bounds)
         if nominal is None:
             status |= JerkStatus.NOMINAL_FAILED
             j_nom = j_lo if a > 0.5 * (a_lo + a_hi) else j_hi
@@ -348,13 +363,17 @@ class JerkFilter:
             a + T * j,
         )
 
-    @staticmethod
-    def _admissible(state, there, limits: JerkLimits, soft: bool) -> bool:
+    def _admissible(self, state, there, limits: JerkLimits, soft: bool) -> bool:
         """Whether a next state is within the bounds (and, if ``soft``, viable).
 
-        ``there`` holds the bounds at (about) the next position.
+        ``there`` holds the bounds at (about) the next position, where the
+        period's jerk must hold as well.
         """
         x1, v1, a1 = state
+        je_lo, je_hi = there.jerk_bounds(v1, a1)
+        j = (a1 - self.x_ddot) / self._dt
+        if not je_lo - 1e-9 * abs(je_lo) <= j <= je_hi + 1e-9 * abs(je_hi):
+            return False
         if v1 < 0.0 or v1 > there.velocity_bound * (1.0 + 1e-9):
             return False
         a_lo, a_hi = there.acceleration_bounds(v1)
@@ -391,20 +410,33 @@ class JerkFilter:
         room = limits.x_final - self.x - T * (v + 0.5 * T * a)
         past_end = 6.0 * room / (T * T * T)  # the jerk that reaches x_final
         cap = there.velocity_bound
+        # What depends on the next position, and the acceleration bounds
+        # (which move with v^2 only), once: a step of the fixed point moves
+        # x1 by T^3 j / 6 and v1 by T^2 j / 2.
+        x1, v1, a1 = self._advance(j_nom)
+        acc_lo, acc_hi = there.acceleration_bounds(v1)
+        # The jerk must hold at the end of the period too, where the drift
+        # terms of the bounds have moved with the state.
+        je_lo, je_hi = there.jerk_bounds(v1, a1)
+        if je_lo <= je_hi:
+            j_lo, j_hi = max(j_lo, je_lo), min(j_hi, je_hi)
+            if j_lo > j_hi:
+                j_lo = j_hi = 0.5 * (j_lo + j_hi)
+        hard_lo = max(j_lo, (acc_lo - a) * inv_t, -(v + T * a) * inv_t2)
+        hard_hi = min(j_hi, (acc_hi - a) * inv_t, (cap - v - T * a) * inv_t2)
+        hard_hi = min(hard_hi, past_end)
+        if soft:
+            top = limits.viable_velocity(x1) * (1.0 - 1e-10) - buffer * T
+            top2 = limits.viable_velocity(x1 + T * v1) * (1.0 - 1e-10)
+        self._conflict = hard_lo > hard_hi
+        if self._conflict:
+            hard_lo = hard_hi = min(max(0.5 * (hard_lo + hard_hi), j_lo), j_hi)
         j = j_nom
-        tiny = 1e-12 * (abs(j_lo) + abs(j_hi) + abs(a) * inv_t)
+        tiny = 1e-9 * (abs(j_lo) + abs(j_hi) + abs(a) * inv_t)
         ok = False
-        for _ in range(12):
+        for _ in range(8):
             x1, v1, _ = self._advance(j)
-            acc_lo, acc_hi = there.acceleration_bounds(v1)
-            hard_lo = max(j_lo, (acc_lo - a) * inv_t, -(v + T * a) * inv_t2)
-            hard_hi = min(j_hi, (acc_hi - a) * inv_t, (cap - v - T * a) * inv_t2)
-            hard_hi = min(hard_hi, past_end)
-            self._conflict = hard_lo > hard_hi
-            if self._conflict:
-                hard_lo = hard_hi = min(max(0.5 * (hard_lo + hard_hi), j_lo), j_hi)
             if soft:
-                top = limits.viable_velocity(x1) * (1.0 - 1e-10) - buffer * T
                 soft_hi = (top - v - T * a) * inv_t2
                 # One period further: from the next state the hardest brake
                 # (the jerk bound, or the acceleration floor) must keep the
@@ -412,7 +444,6 @@ class JerkFilter:
                 # period is then met in time, not one period late.
                 lo, hi = limits.viable(x1, v1)
                 floor = max(acc_lo, lo) if lo <= hi else acc_lo
-                top2 = limits.viable_velocity(x1 + T * v1) * (1.0 - 1e-10)
                 by_jerk = (top2 - v - 2.0 * T * a - 0.5 * T * T * j_lo) / (1.5 * T * T)
                 by_floor = (top2 - v - 1.5 * T * a - 0.5 * T * floor) / (T * T)
                 soft_hi = min(soft_hi, by_jerk, by_floor)
@@ -438,12 +469,26 @@ class JerkFilter:
             j = j_new
         return j, ok
 
+    def _ruckig_jerk(self, j_lo: float, j_hi: float) -> float:
+        """The one jerk bound Ruckig takes [path units/s^3].
+
+        That of the ramp that ends the current acceleration, which is what a
+        stop or a hook is timed by.
+        """
+        a = self.x_ddot
+        return j_hi if a < 0.0 else -j_lo if a > 0.0 else min(-j_lo, j_hi)
+
+    def _ruckig(self, inp) -> bool:
+        """One Ruckig update into ``self._out``; whether it gave a state."""
+        try:
+            result = self._otg.update(inp, self._out)
+        except Exception:  # ruckig.RuckigError: inputs it cannot take
+            return False
+        return int(result) >= 0
+
     def _nominal_velocity(self, v_target, a_target, a_lo, a_hi, j_lo, j_hi):
         """The next state when tracking the velocity ``v_target``, or ``None``."""
-        # Ruckig takes one jerk bound: that of the ramp that ends the current
-        # acceleration, which is what a stop or a hook is timed by.
-        a = self.x_ddot
-        jerk = j_hi if a < 0.0 else -j_lo if a > 0.0 else min(-j_lo, j_hi)
+        jerk = self._ruckig_jerk(j_lo, j_hi)
         if not (jerk > 0.0 and a_lo < 0.0 < a_hi):
             return None
         inp, out = self._vel_inp, self._out
@@ -455,11 +500,7 @@ class JerkFilter:
         inp.max_acceleration = [a_hi]
         inp.min_acceleration = [a_lo]
         inp.max_jerk = [jerk]
-        try:
-            result = self._otg.update(inp, out)
-        except Exception:  # ruckig.RuckigError: inputs it cannot take
-            return None
-        if int(result) < 0:
+        if not self._ruckig(inp):
             return None
         return out.new_position[0], out.new_velocity[0], out.new_acceleration[0]
 
@@ -469,10 +510,7 @@ class JerkFilter:
         Ruckig brings the tracking error to zero with this period's bounds,
         shifted by the reference's velocity and acceleration.
         """
-        # Ruckig takes one jerk bound: that of the ramp that ends the current
-        # acceleration, which is what a stop or a hook is timed by.
-        a = self.x_ddot
-        jerk = j_hi if a < 0.0 else -j_lo if a > 0.0 else min(-j_lo, j_hi)
+        jerk = self._ruckig_jerk(j_lo, j_hi)
         min_acc, max_acc = a_lo - r_ddot, a_hi - r_ddot
         if not (jerk > 0.0 and min_acc < 0.0 < max_acc):
             return None
@@ -486,11 +524,7 @@ class JerkFilter:
         inp.max_acceleration = [max_acc]
         inp.min_acceleration = [min_acc]
         inp.max_jerk = [jerk]
-        try:
-            result = self._otg.update(inp, out)
-        except Exception:  # ruckig.RuckigError: inputs it cannot take
-            return None
-        if int(result) < 0:
+        if not self._ruckig(inp):
             return None
         T = self._dt
         y, yd, ydd = out.new_position[0], out.new_velocity[0], out.new_acceleration[0]

@@ -112,6 +112,30 @@ class ScalingResult:
     scaler_status: np.ndarray | None = None
     residual: np.ndarray | None = None
 
+    def commanded_rates(self) -> dict[str, np.ndarray]:
+        """The commands' rates, by differences at the period, as a robot checks.
+
+        ``acceleration`` (``diff(q_dot_d) / T``) [m/s^2 or rad/s^2],
+        ``jerk`` (``diff(q_dot_d, 2) / T^2``) [m/s^3 or rad/s^3] and
+        ``torque_rate`` (``diff(tau_cmd) / T``) [N/s or N m/s], each of
+        shape ``(steps, n)``: row ``k`` ends at step ``k``, the first rows
+        (with nothing before them) are NaN.
+        """
+        steps, n = self.q_dot_d.shape
+        T = float(self.t[1] - self.t[0]) if steps > 1 else math.nan
+
+        def padded(values, order):
+            out = np.full((steps, n), np.nan)
+            if steps > order:
+                out[order:] = np.diff(values, n=order, axis=0) / T**order
+            return out
+
+        return {
+            "acceleration": padded(self.q_dot_d, 1),
+            "jerk": padded(self.q_dot_d, 2),
+            "torque_rate": padded(self.tau_cmd, 1),
+        }
+
     def series(self) -> dict[str, np.ndarray]:
         """The time series by name, for ``numpy.savez`` or a CSV."""
         names = [
@@ -161,6 +185,7 @@ def simulate(
     mismatch: PlantMismatch | None = None,
     margin: Margin | dict | None = None,
     progress: Callable[[float], None] | None = None,
+    inertia_weighted=False,
 ) -> ScalingResult:
     """Close the loop of Fig. 1 around a simulated robot.
 
@@ -187,6 +212,8 @@ def simulate(
         margin: The scaler's :class:`~trajscale.online.Margin` for model
             error, or ``None``.
         progress: Called with the fraction done, about every 1 %.
+        inertia_weighted: Feedback in computed-torque form, as for
+            :class:`OnlineScaler` (``kp`` [1/s^2], ``kv`` [1/s]).
 
     Returns:
         The :class:`ScalingResult`.
@@ -209,6 +236,7 @@ def simulate(
         guard=guard,
         third_order=third_order,
         margin=margin,
+        inertia_weighted=inertia_weighted,
     )
     q0 = path.evaluate(0.0)[0]
     plant = Plant(
@@ -311,8 +339,13 @@ def compute_metrics(res: ScalingResult, x_end: float | None = None) -> dict[str,
     than 1e-9 of the limit, i.e. rounding);
     ``torque_usage``, the largest ``|tau_cmd_i| / tau_max_i``;
     ``velocity_excess`` [m/s or rad/s], the largest ``|qdot_d_i| - qdot_max_i``
-    (0 if never); ``saturated_steps``; ``infeasible_steps`` (filter status
-    INFEASIBLE); ``tracking_lost_at`` / ``tracking_regained_at`` [s], the
+    (0 if never); ``saturated_steps``; ``infeasible_steps``, the steps where
+    no command kept every bound (filter status ``INFEASIBLE``: an empty
+    interval, or a limit that could not be held); ``must_brake_steps`` and
+    ``must_accelerate_steps``, the steps whose bounds excluded zero
+    acceleration without being empty (``MUST_BRAKE``, ``MUST_ACCELERATE``:
+    the motion rides the boundary of what the robot can do);
+    ``tracking_lost_at`` / ``tracking_regained_at`` [s], the
     instants ``|x - r|`` crosses :data:`TRACKING_TOLERANCE`;
     ``t_arrival`` [s], the first instant ``x`` reaches the path end (None if
     never); ``us_per_period``, wall time per control period [us];
@@ -339,7 +372,6 @@ def compute_metrics(res: ScalingResult, x_end: float | None = None) -> dict[str,
     arrived = np.flatnonzero(res.x >= x_f - 1e-9 * max(1.0, x_f))
     steps = res.t.size
     infeasible = (res.status & _INFEASIBLE) != 0
-    T = float(res.t[1] - res.t[0]) if steps > 1 else math.nan
     return {
         "e_max": float(np.linalg.norm(err, axis=1).max()),
         "e_max_component": float(np.abs(err).max()),
@@ -353,6 +385,8 @@ def compute_metrics(res: ScalingResult, x_end: float | None = None) -> dict[str,
         "saturated_steps": int(np.count_nonzero(np.any(excess_tau > 0.0, axis=1))),
         "infeasible_steps": int(np.count_nonzero(infeasible)),
         "infeasible_intervals": _intervals(res.t, infeasible),
+        "must_brake_steps": int(np.count_nonzero(res.status & _MUST_BRAKE)),
+        "must_accelerate_steps": int(np.count_nonzero(res.status & _MUST_ACCEL)),
         "e_tool_max": _tool_error(robot, res.q_d, res.q),
         "tracking_lost_at": lost_at,
         "tracking_regained_at": regained_at,
@@ -361,7 +395,7 @@ def compute_metrics(res: ScalingResult, x_end: float | None = None) -> dict[str,
         "velocity_usage_actual": float(
             (np.abs(res.q_dot) / robot.velocity_limit).max()
         ),
-        **_command_usage(res, T),
+        **_command_usage(res),
         "residual_max": None if res.residual is None else float(res.residual.max()),
         "mismatch_steps": None
         if res.scaler_status is None
@@ -369,33 +403,34 @@ def compute_metrics(res: ScalingResult, x_end: float | None = None) -> dict[str,
     }
 
 
-def _command_usage(res: ScalingResult, T: float) -> dict[str, float | None]:
+def _command_usage(res: ScalingResult) -> dict[str, float | None]:
     """How much of the higher-order limits the commanded series uses.
 
-    As a robot's own controller checks its input, by differences at the
-    period ``T`` [s]: joint acceleration ``diff(q_dot_d) / T``, jerk
-    ``diff(q_dot_d, 2) / T^2``, torque rate ``diff(tau_cmd) / T``, each as
-    its largest ratio to the limit over joints that have one (``None`` where
-    no joint has that limit, or the run is too short).
+    The largest ratio to the limit of :meth:`ScalingResult.commanded_rates`,
+    over the joints that have that limit (``None`` where none has, or the
+    run is too short).
     """
     robot = res.robot
-    series = {
-        "acceleration_usage": (robot.acceleration_limit, res.q_dot_d, 1),
-        "jerk_usage": (robot.jerk_limit, res.q_dot_d, 2),
-        "torque_rate_usage": (robot.torque_rate_limit, res.tau_cmd, 1),
-    }
+    rates = res.commanded_rates()
     out: dict[str, float | None] = {}
-    for key, (limit, values, order) in series.items():
+    for key, limit in (
+        ("acceleration", robot.acceleration_limit),
+        ("jerk", robot.jerk_limit),
+        ("torque_rate", robot.torque_rate_limit),
+    ):
         limited = np.isfinite(limit)
-        if not limited.any() or values.shape[0] <= order:
-            out[key] = None
+        values = rates[key][:, limited]
+        finite = np.isfinite(values).all(axis=1)
+        if not limited.any() or not finite.any():
+            out[f"{key}_usage"] = None
             continue
-        rate = np.diff(values[:, limited], n=order, axis=0) / T**order
-        out[key] = float((np.abs(rate) / limit[limited]).max())
+        out[f"{key}_usage"] = float((np.abs(values[finite]) / limit[limited]).max())
     return out
 
 
 _INFEASIBLE = int(FilterStatus.INFEASIBLE) | int(JerkStatus.INFEASIBLE)
+_MUST_BRAKE = int(FilterStatus.MUST_BRAKE)
+_MUST_ACCEL = int(FilterStatus.MUST_ACCELERATE)
 
 
 def _intervals(t: np.ndarray, mask: np.ndarray) -> list[list[float]]:
@@ -485,4 +520,5 @@ def run_config(
         mismatch=sim.plant,
         margin=dict(cfg.filter.margin) or None,
         progress=progress,
+        inertia_weighted=scenario.inertia_weighted,
     )

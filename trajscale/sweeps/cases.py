@@ -12,8 +12,6 @@ or gains builds again. Nothing here imports Dask, pandas or pyarrow.
 from __future__ import annotations
 
 import copy
-import functools
-import inspect
 import json
 import math
 import os
@@ -108,21 +106,14 @@ def builds() -> int:
 
 
 def parse_config(data: Mapping[str, Any], source: str | None, lines: Mapping):
-    """``Config.from_dict(data, source=...)``, with the key lines if it takes them.
+    """``Config.from_dict(data, source=..., lines=...)``.
 
     Relative paths in the config are relative to ``source``'s folder; errors
     name its file, and the line of their key where ``lines`` has it.
     """
     from ..config import Config
 
-    if _takes_lines(Config.from_dict):
-        return Config.from_dict(data, source=source, lines=lines)
-    return Config.from_dict(data, source=source)
-
-
-@functools.cache
-def _takes_lines(from_dict) -> bool:
-    return "lines" in inspect.signature(from_dict).parameters
+    return Config.from_dict(data, source=source, lines=lines)
 
 
 def _config(data: Mapping[str, Any], options: RunOptions):
