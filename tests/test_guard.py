@@ -211,3 +211,42 @@ def test_the_pairs_computed_in_chunks_give_the_same_profile(panda, monkeypatch):
     for other in (one, seven):
         np.testing.assert_array_equal(other.s_max, whole.s_max)
         np.testing.assert_array_equal(other.s_min, whole.s_min)
+
+
+def test_an_end_the_torques_cannot_hold_at_rest_is_refused():
+    """A random TALOS arm path (the statuses study's) whose end posture needs
+    more than the shoulder's torque limit to hold against gravity: the
+    backward pass, braked to rest by that gravity, accepts it, and the run
+    would end falling back, infeasible at rest; the guard refuses it up
+    front, naming the joint. Shortened by a few per cent, the end can be
+    held and the path is accepted."""
+    import pinocchio as pin
+
+    from trajscale.path import Spline
+
+    robot = load_robot("talos_arm")
+    waypoints = np.array(
+        [
+            [1.124, 0.38, -0.653, -0.239, -0.233, 0.089, -0.3],
+            [0.913, 0.28, -1.014, -0.075, -0.234, 0.376, -0.325],
+            [0.845, -1.464, -1.52, -0.234, -0.566, -0.136, -0.41],
+            [1.853, 0.934, -0.734, -0.538, 0.055, 0.199, -0.453],
+        ]
+    )
+    path = Spline(waypoints, x_final=1.0)
+    data = robot.new_data()
+
+    def gravity(x):
+        return pin.computeGeneralizedGravity(robot.model, data, path.evaluate(x)[0])
+
+    over = np.abs(gravity(1.0)) / robot.torque_limit
+    j = int(np.argmax(over))
+    assert over[j] > 1.0  # the premise, from Pinocchio directly
+    with pytest.raises(InfeasibleError, match="cannot hold the path's end") as e:
+        VelocityGuard(robot, path)
+    assert e.value.key == "path" and robot.joint_names[j] in str(e.value)
+    # The last x where the end could be held: a path that stops there passes.
+    xs = np.linspace(0.8, 1.0, 41)
+    held = [x for x in xs if np.all(np.abs(gravity(x)) < robot.torque_limit)]
+    shorter = Spline(path.sample(np.linspace(0.0, held[-1], 8))[0], x_final=1.0)
+    VelocityGuard(robot, shorter)

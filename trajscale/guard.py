@@ -102,6 +102,7 @@ class VelocityGuard:
         self.xs = np.linspace(0.0, path.x_final, grid + 1)
         self._dx = path.x_final / grid
         a, b, g, s_vel = _path_dynamics(robot, path, self.xs)
+        g_end = g[-1].copy()  # gravity at the end [N or N m]
         tau = robot.torque_limit * (1.0 - margin)
         f = robot.damping * path.sample(self.xs)[1]  # friction per unit xdot
         acc = np.isfinite(robot.acceleration_limit)
@@ -142,6 +143,8 @@ class VelocityGuard:
                 hint="check the path against gravity and the torque limits, or "
                 "lower filter.guard.margin",
             )
+        if end_velocity == 0.0:
+            _check_end_at_rest(robot, g_end)
         self._s = self.s_max.tolist()
         self._inv_dx = 1.0 / self._dx
         self._n = grid
@@ -179,6 +182,26 @@ class VelocityGuard:
     def profile(self) -> tuple[np.ndarray, np.ndarray]:
         """The grid ``xs`` [path units] and ``xdot_c`` on it [path units/s]."""
         return self.xs, np.sqrt(np.maximum(self.s_max, 0.0))
+
+
+def _check_end_at_rest(robot: Robot, gravity: np.ndarray) -> None:
+    """The robot must hold the path's end at rest: gravity within its limits.
+
+    The backward pass starts from the end at rest and never asks the end to
+    hold still; a posture whose gravity torque [N or N m] exceeds a torque
+    limit is reached (braked by that gravity) but not kept.
+    """
+    over = np.abs(gravity) - robot.torque_limit
+    j = int(np.argmax(over))
+    if over[j] > 0.0:
+        raise InfeasibleError(
+            f"the robot cannot hold the path's end at rest: gravity alone needs "
+            f"{gravity[j]:.4g} at {robot.joint_names[j]}, beyond its torque limit "
+            f"of {robot.torque_limit[j]:.4g} [N or N m]",
+            key="path",
+            hint="end the path at a posture the torque limits can hold, or raise "
+            "robot.limits.torque_limit",
+        )
 
 
 def _path_dynamics(robot: Robot, path: Path, xs: np.ndarray):
