@@ -61,17 +61,21 @@ from __future__ import annotations
 
 import enum
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 __all__ = [
+    "IMPLEMENTATION",
     "Bounds",
     "FilterStatus",
     "FilterTrace",
+    "PyVSFilter",
     "VSFilter",
     "filter_reference",
+    "py_filter_reference",
 ]
 
 _INF = math.inf
@@ -99,6 +103,25 @@ _NUMERIC_FALLBACK = 128
 _OUT_OF_DOMAIN = (
     _INFINITE_BOUND | _ACC_NO_BRAKE | _ACC_NO_ACCEL | _ACC_EMPTY | _VEL_EMPTY
 )
+
+#: Environment variable that, set to anything but ``""`` or ``"0"`` before
+#: trajscale is imported, makes :class:`VSFilter` and
+#: :func:`filter_reference` use the pure-Python law even where the compiled
+#: one is built.
+PURE_PYTHON_ENV = "TRAJSCALE_PURE_PYTHON"
+
+_vsf = None
+if os.environ.get(PURE_PYTHON_ENV, "") in ("", "0"):
+    try:
+        from . import _vsf
+    except ImportError:  # not built (no compiler at install): pure Python
+        _vsf = None
+
+#: Which law :class:`VSFilter` and :func:`filter_reference` run: ``"C"``
+#: (the compiled kernel ``trajscale._vsf``, bit-for-bit the reference) or
+#: ``"Python"`` (:class:`PyVSFilter`, the readable reference, used where the
+#: extension is not built or :data:`PURE_PYTHON_ENV` is set).
+IMPLEMENTATION = "Python" if _vsf is None else "C"
 
 
 class FilterStatus(enum.IntFlag):
@@ -201,8 +224,12 @@ def _check_finite(name: str, value: float) -> float:
     return value
 
 
-class VSFilter:
+class PyVSFilter:
     """The paper's nonlinear variable-structure filter (eqs. 17-31).
+
+    :class:`VSFilter` is this class or, where the extension is built, the
+    same law compiled (:data:`IMPLEMENTATION` tells which); this pure-Python
+    one is the readable reference the compiled one is tested against.
 
     Args:
         dt: Sampling period ``T`` [s], > 0.
@@ -457,6 +484,8 @@ def _descent(d: float, T: float, a: float) -> float:
         return d
     if q > 1e300:
         return _sqrt(2.0 * d * T) * _sqrt(a)
+    if q != q:  # inf / inf (an infinite bound): no surface, the state check
+        return math.nan  # of the step reports the state beyond 1e100
     m = _floor(0.5 * (1.0 + _sqrt(1.0 + 8.0 * q)))  # (27)
     return 0.5 * quantum * (m - 1) + d / m
 
@@ -561,6 +590,43 @@ def _law(
     return math.nan  # NaN from an overflow; the caller falls back
 
 
+def _step_error(code, r, r_dot, bounds, lo, hi, vlo, vhi, u, x_next, xd_next):
+    """Raise the :class:`ValueError` of :meth:`PyVSFilter.step` for the kernel.
+
+    ``code``: 1 ``r`` not finite, 2 ``r_dot``, 3 a bound is NaN, 4 the state
+    would leave +-1e100; ``bounds`` is ``None`` for a row of a table.
+    """
+    if code == 1:
+        _check_finite("r", r)
+    if code == 2:
+        _check_finite("r_dot", r_dot)
+    if bounds is None:
+        bounds = Bounds(lo, hi, vlo, vhi)
+    if code == 3:
+        raise ValueError(f"{bounds!r}: a bound is NaN")
+    raise ValueError(
+        f"{bounds!r} with u = {u!r}: the step would take the state to "
+        f"x = {x_next!r}, x_dot = {xd_next!r}, beyond +-{_MAX_ABS:g}"
+    )
+
+
+if _vsf is not None:
+    _vsf.configure(Bounds, _step_error)
+
+    class VSFilter(_vsf.VSFilterCore):  # noqa: D101 (the reference's)
+        __doc__ = PyVSFilter.__doc__
+        __slots__ = ()
+        # The state (x, x_dot, u, the status bits) and step() are the
+        # kernel's; the rest is the reference's, the same functions.
+        __init__ = PyVSFilter.__init__
+        dt = PyVSFilter.dt
+        status = PyVSFilter.status
+        reset = PyVSFilter.reset
+
+else:
+    VSFilter = PyVSFilter  # type: ignore[misc]
+
+
 @dataclass(frozen=True)
 class FilterTrace:
     """Output of :func:`filter_reference`, one entry per reference sample.
@@ -582,51 +648,74 @@ class FilterTrace:
 def filter_reference(
     r: Sequence[float] | np.ndarray,
     r_dot: Sequence[float] | np.ndarray | None,
-    bounds: Bounds | Sequence[Bounds],
+    bounds: Bounds | Sequence[Bounds] | np.ndarray,
     dt: float,
     x: float = 0.0,
     x_dot: float = 0.0,
 ) -> FilterTrace:
     """Filter a whole sampled reference offline.
 
+    With the compiled kernel (:data:`IMPLEMENTATION` ``"C"``) the loop runs
+    in C, tens of millions of samples a second (``benchmarks/bench_filter.py``);
+    the result is bit-for-bit :func:`py_filter_reference`'s.
+
     Args:
         r: Reference samples ``r_k`` [path units], one per period.
         r_dot: Reference velocity per sample [path units/s]; ``None`` takes the
             forward difference of ``r`` (the last one held).
-        bounds: One :class:`Bounds` for every sample, or a sequence of them.
+        bounds: One :class:`Bounds` for every sample, a sequence of them (one
+            per sample), or an array of shape ``(len(r), 4)`` whose rows are
+            ``(acc_min, acc_max, vel_min, vel_max)`` (units as the fields of
+            :class:`Bounds`), the cheapest form for long references.
         dt: Sampling period [s].
         x: Initial path position [path units].
         x_dot: Initial path velocity [path units/s].
 
     Returns:
         A :class:`FilterTrace` of the same length as ``r``.
+
+    Raises:
+        ValueError: Inputs of the wrong shape, or what :meth:`VSFilter.step`
+            raises at some sample.
     """
-    r_arr = np.asarray(r, dtype=float)
+    if _vsf is None:
+        return py_filter_reference(r, r_dot, bounds, dt, x, x_dot)
+    r_arr, rd_arr, single, seq, table = _reference_inputs(r, r_dot, bounds, dt)
     n = r_arr.shape[0]
-    if r_dot is None:
-        rd_arr = np.empty(n)
-        if n > 1:
-            rd_arr[:-1] = np.diff(r_arr) / dt
-            rd_arr[-1] = rd_arr[-2]
-        elif n:
-            rd_arr[0] = 0.0
-    else:
-        rd_arr = np.asarray(r_dot, dtype=float)
-        if rd_arr.shape != r_arr.shape:
-            raise ValueError(
-                f"r_dot has shape {rd_arr.shape}, r has {r_arr.shape}: "
-                "give one reference velocity per sample"
-            )
-    if isinstance(bounds, Bounds):
-        seq = None
-    else:
-        seq = list(bounds)
-        if len(seq) != n:
-            raise ValueError(
-                f"{len(seq)} bounds for {n} reference samples: give one per "
-                "sample or a single Bounds"
-            )
     f = VSFilter(dt, x, x_dot)
+    xs, xds, us = np.empty(n), np.empty(n), np.empty(n)
+    st = np.empty(n, dtype=np.int64)
+    _vsf.run(
+        f,
+        r_arr,
+        rd_arr,
+        single if seq is None else tuple(seq),
+        table,
+        xs,
+        xds,
+        us,
+        st,
+    )
+    return FilterTrace(x=xs, x_dot=xds, x_ddot=us, status=st)
+
+
+def py_filter_reference(
+    r: Sequence[float] | np.ndarray,
+    r_dot: Sequence[float] | np.ndarray | None,
+    bounds: Bounds | Sequence[Bounds] | np.ndarray,
+    dt: float,
+    x: float = 0.0,
+    x_dot: float = 0.0,
+) -> FilterTrace:
+    """:func:`filter_reference` on :class:`PyVSFilter`, the readable reference.
+
+    Arguments and result as :func:`filter_reference`.
+    """
+    r_arr, rd_arr, single, seq, table = _reference_inputs(r, r_dot, bounds, dt)
+    n = r_arr.shape[0]
+    if table is not None:
+        seq = [Bounds(*row) for row in table.tolist()]
+    f = PyVSFilter(dt, x, x_dot)
     xs = np.empty(n)
     xds = np.empty(n)
     us = np.empty(n)
@@ -637,6 +726,55 @@ def filter_reference(
     for k in range(n):
         xs[k] = f.x
         xds[k] = f.x_dot
-        us[k] = step(rl[k], rdl[k], bounds if seq is None else seq[k])
+        us[k] = step(rl[k], rdl[k], single if seq is None else seq[k])
         st[k] = f._status
     return FilterTrace(x=xs, x_dot=xds, x_ddot=us, status=st)
+
+
+def _reference_inputs(r, r_dot, bounds, dt):
+    """The checked inputs of :func:`filter_reference`.
+
+    Returns ``(r, r_dot, single, seq, table)``: float64 arrays of the
+    reference and its velocity, and the bounds as one :class:`Bounds`
+    (``single``), a list of them (``seq``) or a contiguous ``(n, 4)`` float64
+    array (``table``), the other two ``None``.
+    """
+    r_arr = np.ascontiguousarray(r, dtype=float)
+    if r_arr.ndim != 1:
+        raise ValueError(
+            f"r has shape {r_arr.shape}: give a 1-D sequence of reference samples"
+        )
+    n = r_arr.shape[0]
+    if r_dot is None:
+        rd_arr = np.empty(n)
+        if n > 1:
+            rd_arr[:-1] = np.diff(r_arr) / dt
+            rd_arr[-1] = rd_arr[-2]
+        elif n:
+            rd_arr[0] = 0.0
+    else:
+        rd_arr = np.ascontiguousarray(r_dot, dtype=float)
+        if rd_arr.shape != r_arr.shape:
+            raise ValueError(
+                f"r_dot has shape {rd_arr.shape}, r has {r_arr.shape}: "
+                "give one reference velocity per sample"
+            )
+    single = seq = table = None
+    if isinstance(bounds, Bounds):
+        single = bounds
+    elif isinstance(bounds, np.ndarray):
+        table = np.ascontiguousarray(bounds, dtype=float)
+        if table.shape != (n, 4):
+            raise ValueError(
+                f"bounds has shape {bounds.shape} for {n} reference samples: "
+                "give an array of shape (n, 4), rows (acc_min, acc_max, "
+                "vel_min, vel_max)"
+            )
+    else:
+        seq = list(bounds)
+        if len(seq) != n:
+            raise ValueError(
+                f"{len(seq)} bounds for {n} reference samples: give one per "
+                "sample or a single Bounds"
+            )
+    return r_arr, rd_arr, single, seq, table

@@ -1,0 +1,51 @@
+"""Build steps pyproject.toml cannot say: the C kernel and the data folders.
+
+* ``trajscale._vsf`` (``trajscale/_vsf.c``), the paper's filter compiled. It
+  is optional: without a C compiler or the Python headers the build goes on
+  and trajscale runs the pure-Python law (``trajscale.filter.IMPLEMENTATION``
+  tells which). It is built without floating-point contraction (no fused
+  multiply-add), so that it is bit-for-bit the Python reference.
+* A wheel carries ``robots/`` and ``configs/`` as ``trajscale/_data/``; an
+  editable install reads them from the checkout (``trajscale/_resources.py``).
+"""
+
+import shutil
+from pathlib import Path
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+from setuptools.command.build_py import build_py
+
+HERE = Path(__file__).resolve().parent
+
+
+class BuildExt(build_ext):
+    """``-ffp-contract=off`` (and optimisation) for GCC and Clang."""
+
+    def build_extensions(self):
+        if self.compiler.compiler_type != "msvc":
+            for ext in self.extensions:
+                ext.extra_compile_args = ["-O2", "-ffp-contract=off"]
+        super().build_extensions()
+
+
+class BuildPy(build_py):
+    """Copy the robots and configs folders into the wheel's package."""
+
+    def run(self):
+        super().run()
+        if getattr(self, "editable_mode", False):
+            return  # the checkout's own folders are used
+        for name in ("robots", "configs"):
+            target = Path(self.build_lib) / "trajscale" / "_data" / name
+            if target.exists():
+                shutil.rmtree(target)
+            shutil.copytree(HERE / name, target)
+
+
+setup(
+    ext_modules=[
+        Extension("trajscale._vsf", ["trajscale/_vsf.c"], optional=True),
+    ],
+    cmdclass={"build_ext": BuildExt, "build_py": BuildPy},
+)
