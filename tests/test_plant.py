@@ -2,12 +2,25 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
+import yaml
 from scipy.integrate import solve_ivp
 
-from trajscale import MeasurementNoise, Payload, Plant, PlantMismatch, load_robot
+from trajscale import (
+    MeasurementNoise,
+    Payload,
+    Plant,
+    PlantMismatch,
+    ScalerStatus,
+    load_robot,
+)
+from trajscale._resources import configs_dir
+from trajscale.config import Config
+from trajscale.scaling import run_config
 
 M = np.array([23.90 + 3.88, 3.88])  # joint-space masses of the XY robot [kg]
 B = np.array([1.5e-3, 2.8e-3])  # [N s/m]
@@ -171,3 +184,41 @@ def test_brakes_stop_each_joint_at_its_torque_limit_deceleration(xy):
     q_held = plant.q.copy()
     plant.advance(np.zeros(2), 0.5, brake=True)
     np.testing.assert_array_equal(plant.q, q_held)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("name", sorted(p.name for p in configs_dir().glob("*.yaml")))
+def test_adaptive_periods_stay_within_1e9_of_the_rk4_on_every_config(name):
+    """Each period of a closed-loop run made with the fixed-step RK4 at the
+    config's max_step, integrated again from the same state and torque by
+    the adaptive integrator: positions and velocities within 1e-9 (m or
+    rad, per second too) of the RK4's, and most periods by the fast step
+    (the rest, near the velocity limits, by the RK4 itself)."""
+    cfg = Config.from_dict(
+        yaml.safe_load((configs_dir() / name).read_text()), source=name
+    )
+    cfg = dataclasses.replace(
+        cfg, simulation=dataclasses.replace(cfg.simulation, integrator="rk4")
+    )
+    sc = cfg.build()
+    res = run_config(cfg, sc, duration=0.5)
+    T = cfg.controller.period
+    plant = Plant(
+        sc.robot,
+        res.q[0],
+        max_step=cfg.simulation.max_step,
+        velocity_saturation=cfg.simulation.velocity_saturation,
+        mismatch=cfg.simulation.plant,
+    )
+    off = (res.scaler_status & int(ScalerStatus.TORQUE_OFF)) != 0
+    worst = 0.0
+    for k in range(res.t.size - 1):
+        plant.q, plant.q_dot = res.q[k].copy(), res.q_dot[k].copy()
+        plant.advance(res.tau[k], T, brake=bool(off[k]))
+        worst = max(
+            worst,
+            float(np.abs(plant.q - res.q[k + 1]).max()),
+            float(np.abs(plant.q_dot - res.q_dot[k + 1]).max()),
+        )
+    assert worst <= 1e-9
+    assert plant.rk4_periods < 0.5 * res.t.size

@@ -8,6 +8,7 @@ inside ``[U-, U+]`` at every step and the commanded torques within 15 N.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import sys
@@ -124,6 +125,24 @@ def test_noiseless_run_measures_the_true_state(with_filter):
     assert m["e_max_measured_component"] == m["e_max_component"]
     # Largest component <= Euclidean <= sqrt(n) x largest component.
     assert m["e_max_component"] <= m["e_max"] <= np.sqrt(2) * m["e_max_component"]
+
+
+@pytest.mark.parametrize("use_filter", [True, False])
+def test_the_plant_integrators_agree_on_the_paper_figures(
+    use_filter, with_filter, without_filter
+):
+    """The adaptive plant (the default: here the exact step of the XY
+    robot's linear dynamics) and the fixed-step RK4 at the config's 1e-4 s
+    give the same e_max, well beyond the paper's 4 digits."""
+    cfg = load_config(PAPER)
+    rk4 = dataclasses.replace(
+        cfg, simulation=dataclasses.replace(cfg.simulation, integrator="rk4")
+    )
+    assert cfg.simulation.integrator == "adaptive"
+    res = scale_trajectory(rk4, use_filter=use_filter)
+    default = with_filter if use_filter else without_filter
+    assert default.metrics["e_max"] == pytest.approx(res.metrics["e_max"], rel=1e-6)
+    np.testing.assert_allclose(default.q, res.q, rtol=0.0, atol=1e-7)
 
 
 def short_noisy_run(noise: MeasurementNoise, duration: float = 1.0):

@@ -41,7 +41,13 @@ from ._yaml import YamlLoadError, load_yaml
 from .cartesian import CARTESIAN_PATH_TYPES
 from .exceptions import ConfigError, TrajscaleError
 from .path import JOINT_PATH_TYPES, Path
-from .plant import NOISE_DISTRIBUTIONS, MeasurementNoise, Payload, PlantMismatch
+from .plant import (
+    INTEGRATORS,
+    NOISE_DISTRIBUTIONS,
+    MeasurementNoise,
+    Payload,
+    PlantMismatch,
+)
 from .timelaw import TIME_LAW_TYPES, TimeLaw
 
 __all__ = ["Config", "Scenario", "load_config", "parse_number"]
@@ -92,6 +98,10 @@ class ControllerConfig:
 class SimulationConfig:
     """``simulation:`` section: simulated time [s], plant step [s], noise.
 
+    ``integrator`` is the plant's, ``"adaptive"`` (the default) or
+    ``"rk4"`` (:data:`~trajscale.plant.INTEGRATORS`): ``max_step`` is the
+    fixed-step RK4's step, wherever the adaptive one leaves a period to it.
+
     ``plant`` says how the simulated robot differs from the model the
     scaler uses (``None``: it does not): a ``payload`` at the tool (``mass``
     [kg], ``com`` [m] and ``inertia`` [kg m^2] in the tool frame, an
@@ -104,6 +114,7 @@ class SimulationConfig:
     velocity_saturation: bool = True
     noise: MeasurementNoise = field(default_factory=MeasurementNoise)
     plant: PlantMismatch | None = None
+    integrator: str = "adaptive"
 
 
 @dataclass(frozen=True)
@@ -947,7 +958,14 @@ class _Parser:
         value = self.mapping(
             value,
             "simulation",
-            {"duration", "max_step", "velocity_saturation", "noise", "plant"},
+            {
+                "duration",
+                "max_step",
+                "velocity_saturation",
+                "noise",
+                "plant",
+                "integrator",
+            },
         )
         noise = MeasurementNoise()
         if "noise" in value:
@@ -998,9 +1016,17 @@ class _Parser:
                 raise self.error(
                     "simulation.duration", f"{duration:g} s is too long to simulate"
                 )
+        integrator = value.get("integrator", "adaptive")
+        if not isinstance(integrator, str) or integrator not in INTEGRATORS:
+            raise self.error(
+                "simulation.integrator",
+                f"unknown integrator {_show(integrator)}",
+                hint="one of " + ", ".join(INTEGRATORS),
+            )
         return SimulationConfig(
             duration=duration,
             max_step=max_step,
+            integrator=integrator,
             velocity_saturation=self.boolean(
                 value.get("velocity_saturation", True), "simulation.velocity_saturation"
             ),

@@ -1,12 +1,30 @@
 """The simulated robot: forward dynamics, friction, velocity saturation, brakes.
 
 The plant integrates ``qddot = ABA(q, qdot, tau - F qdot)`` (Pinocchio's
-articulated-body algorithm, gravity included) with the classical fourth-order
-Runge-Kutta method at a fixed step of at most ``max_step`` [s], the torque
-held over each control period (zero-order hold). As in the paper's Section
-IV, a joint at its velocity limit cannot accelerate further in that
-direction: its acceleration is zeroed while it pushes outward, and its
-velocity is clipped to the limit after every step.
+articulated-body algorithm, gravity included), the torque held over each
+control period (zero-order hold). As in the paper's Section IV, a joint at
+its velocity limit cannot accelerate further in that direction: its
+acceleration is zeroed while it pushes outward, and its velocity is clipped
+to the limit after every step.
+
+Two integrators (:data:`INTEGRATORS`):
+
+* ``"rk4"``: the classical fourth-order Runge-Kutta method at a fixed step
+  of at most ``max_step`` [s] (ten steps, 40 ABA calls, per 1 ms period at
+  the default 1e-4 s).
+* ``"adaptive"`` (the default): the same solution at a fraction of the
+  calls. Each period is one step of an error-controlled method, halved
+  until its error estimate is below 1e-11 (rad or m, and per second):
+  for a robot of prismatic joints only (constant inertia, no Coriolis
+  terms, constant gravity: the paper's XY robot) the exact solution of the
+  linear dynamics, by a matrix exponential; for any other, the embedded
+  Runge-Kutta pair of Dormand and Prince, 5(4), seven ABA calls a step.
+  Where the velocity saturation could act within the period (a joint at its
+  limit, or within what the period's accelerations can bring it to) the
+  period is integrated by the fixed-step RK4 at ``max_step`` instead, so the
+  saturation's semantics are the RK4's exactly. Elsewhere the result stays
+  within 1e-9 of the RK4's (``tests/test_plant.py`` checks it on every
+  config).
 
 :meth:`Plant.measure` returns the state with optional white measurement
 noise (uniform or Gaussian) from a seeded generator.
@@ -31,12 +49,24 @@ import pinocchio as pin
 from .robot import Robot
 
 __all__ = [
+    "INTEGRATORS",
     "NOISE_DISTRIBUTIONS",
     "MeasurementNoise",
     "Payload",
     "Plant",
     "PlantMismatch",
 ]
+
+#: Integrators of :class:`Plant` (``simulation.integrator``), and what they do.
+INTEGRATORS = {
+    "adaptive": "error-controlled per period (exact for constant inertia, "
+    "Dormand-Prince 5(4) otherwise), RK4 at max_step where the velocity "
+    "saturation can act",
+    "rk4": "classical Runge-Kutta at a fixed step of at most max_step",
+}
+
+#: Error estimate [m or rad, m/s or rad/s] an adaptive step must be below.
+_TOLERANCE = 1e-11
 
 #: Distributions of :class:`MeasurementNoise`, and what its amplitudes mean.
 NOISE_DISTRIBUTIONS = {
@@ -182,11 +212,13 @@ class Plant:
         robot: The robot model, damping and velocity limits.
         q: Initial joint positions [m or rad].
         q_dot: Initial joint velocities [m/s or rad/s] (default zero).
-        max_step: Largest Runge-Kutta step [s].
+        max_step: Largest step of the fixed-step RK4 [s] (with
+            ``integrator="adaptive"``: where the velocity saturation can act).
         noise: Measurement noise, or ``None``.
         velocity_saturation: Apply the joint velocity saturation.
         mismatch: How the plant's dynamics differ from ``robot``'s, or
             ``None`` for the same.
+        integrator: ``"adaptive"`` or ``"rk4"`` (:data:`INTEGRATORS`).
 
     Attributes:
         q: True joint positions [m or rad].
@@ -204,9 +236,14 @@ class Plant:
         noise: MeasurementNoise | None = None,
         velocity_saturation: bool = True,
         mismatch: PlantMismatch | None = None,
+        integrator: str = "adaptive",
     ) -> None:
         if not (max_step > 0.0 and math.isfinite(max_step)):
             raise ValueError(f"max_step = {max_step!r} s must be > 0")
+        if integrator not in INTEGRATORS:
+            raise ValueError(
+                f"integrator {integrator!r}: expected one of " + ", ".join(INTEGRATORS)
+            )
         if mismatch is not None:
             robot = mismatch.apply(robot)
         self.robot = robot
@@ -221,6 +258,18 @@ class Plant:
         self._rng = np.random.default_rng(noise.seed if noise else 0)
         self._vmax = robot.velocity_limit.tolist() if velocity_saturation else None
         self._damping = robot.damping.tolist()
+        self.integrator = integrator
+        #: Periods the adaptive integrator left to the fixed-step RK4.
+        self.rk4_periods = 0
+        self._step = None  # the adaptive one-period step, (q, v, tau, T) -> ...
+        if integrator == "adaptive":
+            if _constant_inertia(self._model):
+                self._step = _ExactStep(self._model, self._data, robot.damping)
+            else:
+                self._step = _DormandPrince(self._model, self._data, robot.damping)
+            self._vmax_arr = (
+                robot.velocity_limit.astype(float) if velocity_saturation else None
+            )
 
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
         """Measured ``(q, q_dot)``: the true state plus noise, if any."""
@@ -254,6 +303,14 @@ class Plant:
             self._brake(duration)
             return
         steps = max(1, math.ceil(duration / self.max_step - 1e-9))
+        if self._step is not None:
+            tau_a = np.asarray(tau, dtype=float)
+            out = self._step(self.q, self.q_dot, tau_a, duration, steps, self._vmax_arr)
+            if out is not None:
+                self.q, self.q_dot = out
+                self.t += duration
+                return
+            self.rk4_periods += 1
         h = duration / steps
         q, v = _rk4(
             self._model,
@@ -332,3 +389,176 @@ def _rk4(model, data, q, v, tau, damping, vmax, h, steps):
         if vmax is not None:
             v = [min(max(v[i], -vmax[i]), vmax[i]) for i in rn]
     return q, v
+
+
+def _constant_inertia(model) -> bool:
+    """Whether every joint is prismatic.
+
+    Then ``H`` is constant, there are no Coriolis terms and gravity is
+    constant: a translation never turns an axis.
+    """
+    names = [j.shortname() for j in model.joints][1:]
+    return (
+        bool(names)
+        and model.nq == model.nv
+        and all(
+            name in ("JointModelPX", "JointModelPY", "JointModelPZ")
+            or name.startswith("JointModelPrismatic")
+            for name in names
+        )
+    )
+
+
+def _clear_of_limits(v0, v1, a0, a1, h: float, vmax: np.ndarray) -> bool:
+    """Whether no joint can reach its velocity limit within a step of ``h`` [s].
+
+    From the velocities ``v0``, ``v1`` and accelerations ``a0``, ``a1`` at
+    its ends: the velocity lies within ``h |a1 - a0| / 8`` of the chord
+    between its ends while the acceleration changes little within a step;
+    four times that, and 1e-9 of the limit, are kept free. Where this
+    fails the fixed-step RK4 integrates the period, saturation included.
+    """
+    top = np.maximum(np.abs(v0), np.abs(v1)) + 0.5 * h * np.abs(a1 - a0)
+    return bool(np.all(top < vmax * (1.0 - 1e-9)))
+
+
+def _expm(m: np.ndarray) -> np.ndarray:
+    """Matrix exponential: Taylor series after scaling, then squaring."""
+    norm = float(np.abs(m).sum(axis=0).max())
+    squarings = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
+    a = m / 2.0**squarings
+    out = np.eye(m.shape[0])
+    term = np.eye(m.shape[0])
+    for k in range(1, 30):
+        term = term @ a / k
+        out = out + term
+        if float(np.abs(term).max()) <= 1e-18 * float(np.abs(out).max()):
+            break
+    for _ in range(squarings):
+        out = out @ out
+    return out
+
+
+class _ExactStep:
+    """The exact period of ``H qddot + F qdot + g = tau``, ``H``, ``g`` constant.
+
+    With ``A = H^-1 F`` and ``c = H^-1 (tau - g)`` the velocity is
+    ``v(t) = Phi v0 + Psi1 c`` and the position ``q0 + Psi1 v0 + Psi2 c``,
+    where ``Phi = exp(-A t)``, ``Psi1``, ``Psi2`` its first and second
+    integrals: the top row of the exponential of
+    ``[[-A, I, 0], [0, 0, I], [0, 0, 0]] t`` (Van Loan), computed once per
+    period length.
+    """
+
+    def __init__(self, model, data, damping: np.ndarray) -> None:
+        n = model.nv
+        q, zero = pin.neutral(model), np.zeros(n)
+        mass = pin.crba(model, data, q)
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        self._hinv = np.linalg.inv(mass)
+        self._g = np.array(pin.rnea(model, data, q, zero, zero))
+        self._a = self._hinv * np.asarray(damping, dtype=float)[None, :]
+        self._n = n
+        self._maps: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def _map(self, T: float) -> tuple[np.ndarray, np.ndarray]:
+        """``M`` with ``[q1; v1] = M [q0; v0; tau - g]``, and ``Phi``."""
+        maps = self._maps.get(T)
+        if maps is None:
+            n, eye = self._n, np.eye(self._n)
+            big = np.zeros((3 * n, 3 * n))
+            big[:n, :n] = -self._a * T
+            big[:n, n : 2 * n] = eye * T
+            big[n : 2 * n, 2 * n :] = eye * T
+            e = _expm(big)
+            phi, psi1, psi2 = e[:n, :n], e[:n, n : 2 * n], e[:n, 2 * n :]
+            m = np.zeros((2 * n, 3 * n))
+            m[:n, :n] = eye
+            m[:n, n : 2 * n] = psi1
+            m[:n, 2 * n :] = psi2 @ self._hinv
+            m[n:, n : 2 * n] = phi
+            m[n:, 2 * n :] = psi1 @ self._hinv
+            maps = self._maps[T] = (m, phi)
+        return maps
+
+    def __call__(self, q, v, tau, T, steps, vmax):
+        m, phi = self._map(T)
+        f = tau - self._g
+        out = m @ np.concatenate((q, v, f))
+        n = self._n
+        q1, v1 = out[:n], out[n:]
+        if vmax is not None:
+            a0 = self._hinv @ f - self._a @ v
+            if not _clear_of_limits(v, v1, a0, phi @ a0, T, vmax):
+                return None
+        return q1, v1
+
+
+# Dormand-Prince 5(4): the stage matrix (its last row the fifth-order
+# weights, first same as last) and the difference of the two solutions.
+_DP_A = np.array(
+    [
+        [0, 0, 0, 0, 0, 0, 0],
+        [1 / 5, 0, 0, 0, 0, 0, 0],
+        [3 / 40, 9 / 40, 0, 0, 0, 0, 0],
+        [44 / 45, -56 / 15, 32 / 9, 0, 0, 0, 0],
+        [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0, 0, 0],
+        [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0, 0],
+        [35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0],
+    ]
+)
+_DP_E = _DP_A[6] - np.array(
+    [5179 / 57600, 0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40]
+)
+
+
+class _DormandPrince:
+    """One period by the embedded Runge-Kutta pair 5(4) of Dormand and Prince.
+
+    The period is one step, halved until every step's error estimate (the
+    difference of the fifth- and fourth-order solutions, on positions and
+    velocities) is below :data:`_TOLERANCE`; the fifth-order solution is
+    kept. ``None`` (the caller's RK4 then runs) where that would take as
+    many steps as the RK4, or the velocity saturation could act.
+    """
+
+    def __init__(self, model, data, damping: np.ndarray) -> None:
+        self._model, self._data = model, data
+        self._damping = np.asarray(damping, dtype=float)
+        self._n = n = model.nv
+        self._k = np.empty((7, 2 * n))
+
+    def __call__(self, q, v, tau, T, steps, vmax):
+        sub = 1
+        while sub < steps:
+            out = self._run(q, v, tau, T / sub, sub, vmax)
+            if out is not _SPLIT:
+                return out
+            sub *= 2
+        return None
+
+    def _run(self, q, v, tau, h, sub, vmax):
+        n, k = self._n, self._k
+        aba, model, data, damping = pin.aba, self._model, self._data, self._damping
+        a_rows = [(_DP_A[i, :i] * h) for i in range(7)]
+        y = np.concatenate((q, v))
+        k[0, :n] = v
+        k[0, n:] = aba(model, data, q, v, tau - damping * v)
+        for _ in range(sub):
+            for i in range(1, 7):
+                yi = y + a_rows[i] @ k[:i]
+                vi = yi[n:]
+                k[i, :n] = vi
+                k[i, n:] = aba(model, data, yi[:n], vi, tau - damping * vi)
+            if float(np.abs(h * (_DP_E @ k)).max()) > _TOLERANCE:
+                return _SPLIT
+            if vmax is not None and not _clear_of_limits(
+                y[n:], yi[n:], k[0, n:], k[6, n:], h, vmax
+            ):
+                return None
+            y = yi
+            k[0] = k[6]  # first same as last
+        return y[:n].copy(), y[n:].copy()
+
+
+_SPLIT = object()  # the error estimate asks for shorter steps

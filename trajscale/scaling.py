@@ -185,6 +185,7 @@ def simulate(
     mismatch: PlantMismatch | None = None,
     margin: Margin | dict | None = None,
     progress: Callable[[float], None] | None = None,
+    integrator: str = "adaptive",
 ) -> ScalingResult:
     """Close the loop of Fig. 1 around a simulated robot.
 
@@ -198,7 +199,8 @@ def simulate(
         kv: Derivative gains [N s/m or N m s/rad].
         period: Control and filter period [s].
         duration: Simulated time [s]; default: the time-law's duration + 2 s.
-        max_step: Largest Runge-Kutta step of the plant [s].
+        max_step: Largest step of the plant's fixed-step RK4 [s] (see
+            :class:`~trajscale.plant.Plant`).
         noise: Measurement noise, or ``None``.
         use_filter: Scale the time-law (``False``: the unscaled comparison).
         guard: Look-ahead velocity guard, as for :class:`OnlineScaler`.
@@ -211,6 +213,8 @@ def simulate(
         margin: The scaler's :class:`~trajscale.online.Margin` for model
             error, or ``None``.
         progress: Called with the fraction done, about every 1 %.
+        integrator: The plant's integrator, ``"adaptive"`` or ``"rk4"``
+            (:data:`~trajscale.plant.INTEGRATORS`).
 
     Returns:
         The :class:`ScalingResult`.
@@ -242,6 +246,7 @@ def simulate(
         noise=noise,
         velocity_saturation=velocity_saturation,
         mismatch=mismatch,
+        integrator=integrator,
     )
     n = robot.n
     scalars = np.empty((n_steps, 12))
@@ -507,4 +512,5 @@ def run_config(
         mismatch=sim.plant,
         margin=dict(cfg.filter.margin) or None,
         progress=progress,
+        integrator=sim.integrator,
     )
