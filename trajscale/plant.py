@@ -42,6 +42,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from operator import mul as _mul
 
 import numpy as np
 import pinocchio as pin
@@ -267,8 +268,10 @@ class Plant:
                 self._step = _ExactStep(self._model, self._data, robot.damping)
             else:
                 self._step = _DormandPrince(self._model, self._data, robot.damping)
-            self._vmax_arr = (
-                robot.velocity_limit.astype(float) if velocity_saturation else None
+            self._vlim = (
+                (robot.velocity_limit * (1.0 - 1e-9)).tolist()
+                if velocity_saturation
+                else None
             )
 
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
@@ -305,7 +308,7 @@ class Plant:
         steps = max(1, math.ceil(duration / self.max_step - 1e-9))
         if self._step is not None:
             tau_a = np.asarray(tau, dtype=float)
-            out = self._step(self.q, self.q_dot, tau_a, duration, steps, self._vmax_arr)
+            out = self._step(self.q, self.q_dot, tau_a, duration, steps, self._vlim)
             if out is not None:
                 self.q, self.q_dot = out
                 self.t += duration
@@ -409,17 +412,22 @@ def _constant_inertia(model) -> bool:
     )
 
 
-def _clear_of_limits(v0, v1, a0, a1, h: float, vmax: np.ndarray) -> bool:
+def _clear_of_limits(v0, v1, a0, a1, h: float, vlim) -> bool:
     """Whether no joint can reach its velocity limit within a step of ``h`` [s].
 
     From the velocities ``v0``, ``v1`` and accelerations ``a0``, ``a1`` at
-    its ends: the velocity lies within ``h |a1 - a0| / 8`` of the chord
-    between its ends while the acceleration changes little within a step;
-    four times that, and 1e-9 of the limit, are kept free. Where this
-    fails the fixed-step RK4 integrates the period, saturation included.
+    its ends (lists of floats): the velocity lies within ``h |a1 - a0| / 8``
+    of the chord between its ends while the acceleration changes little
+    within a step; four times that, and 1e-9 of the limit (``vlim`` is the
+    limit less that), are kept free. Where this fails the fixed-step RK4
+    integrates the period, saturation included.
     """
-    top = np.maximum(np.abs(v0), np.abs(v1)) + 0.5 * h * np.abs(a1 - a0)
-    return bool(np.all(top < vmax * (1.0 - 1e-9)))
+    half = 0.5 * h
+    for x0, x1, b0, b1, lim in zip(v0, v1, a0, a1, vlim, strict=True):
+        x0, x1 = abs(x0), abs(x1)
+        if (x0 if x0 > x1 else x1) + half * abs(b1 - b0) >= lim:
+            return False
+    return True
 
 
 def _expm(m: np.ndarray) -> np.ndarray:
@@ -458,11 +466,16 @@ class _ExactStep:
         self._hinv = np.linalg.inv(mass)
         self._g = np.array(pin.rnea(model, data, q, zero, zero))
         self._a = self._hinv * np.asarray(damping, dtype=float)[None, :]
+        self._gl, self._hinv_l, self._a_l = (
+            self._g.tolist(),
+            self._hinv.tolist(),
+            self._a.tolist(),
+        )
         self._n = n
         self._maps: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
-    def _map(self, T: float) -> tuple[np.ndarray, np.ndarray]:
-        """``M`` with ``[q1; v1] = M [q0; v0; tau - g]``, and ``Phi``."""
+    def _map(self, T: float):
+        """Rows of ``[q1; v1] = M [q0; v0; tau - g]`` and of ``Phi``, as lists."""
         maps = self._maps.get(T)
         if maps is None:
             n, eye = self._n, np.eye(self._n)
@@ -478,20 +491,27 @@ class _ExactStep:
             m[:n, 2 * n :] = psi2 @ self._hinv
             m[n:, n : 2 * n] = phi
             m[n:, 2 * n :] = psi1 @ self._hinv
-            maps = self._maps[T] = (m, phi)
+            maps = self._maps[T] = (m[:n].tolist(), m[n:].tolist(), phi.tolist())
         return maps
 
-    def __call__(self, q, v, tau, T, steps, vmax):
-        m, phi = self._map(T)
-        f = tau - self._g
-        out = m @ np.concatenate((q, v, f))
-        n = self._n
-        q1, v1 = out[:n], out[n:]
-        if vmax is not None:
-            a0 = self._hinv @ f - self._a @ v
-            if not _clear_of_limits(v, v1, a0, phi @ a0, T, vmax):
+    def __call__(self, q, v, tau, T, steps, vlim):
+        # Python floats: for the few joints of such robots a tenth of the
+        # cost of the NumPy products.
+        rows_q, rows_v, phi = self._map(T)
+        vl = v.tolist()
+        f = [a - b for a, b in zip(tau.tolist(), self._gl, strict=True)]
+        s = q.tolist() + vl + f
+        q1 = [sum(map(_mul, row, s)) for row in rows_q]
+        v1 = [sum(map(_mul, row, s)) for row in rows_v]
+        if vlim is not None:
+            a0 = [
+                sum(map(_mul, h, f)) - sum(map(_mul, a, vl))
+                for h, a in zip(self._hinv_l, self._a_l, strict=True)
+            ]
+            a1 = [sum(map(_mul, row, a0)) for row in phi]
+            if not _clear_of_limits(vl, v1, a0, a1, T, vlim):
                 return None
-        return q1, v1
+        return np.array(q1), np.array(v1)
 
 
 # Dormand-Prince 5(4): the stage matrix (its last row the fifth-order
@@ -528,16 +548,16 @@ class _DormandPrince:
         self._n = n = model.nv
         self._k = np.empty((7, 2 * n))
 
-    def __call__(self, q, v, tau, T, steps, vmax):
+    def __call__(self, q, v, tau, T, steps, vlim):
         sub = 1
         while sub < steps:
-            out = self._run(q, v, tau, T / sub, sub, vmax)
+            out = self._run(q, v, tau, T / sub, sub, vlim)
             if out is not _SPLIT:
                 return out
             sub *= 2
         return None
 
-    def _run(self, q, v, tau, h, sub, vmax):
+    def _run(self, q, v, tau, h, sub, vlim):
         n, k = self._n, self._k
         aba, model, data, damping = pin.aba, self._model, self._data, self._damping
         a_rows = [(_DP_A[i, :i] * h) for i in range(7)]
@@ -552,9 +572,10 @@ class _DormandPrince:
                 k[i, n:] = aba(model, data, yi[:n], vi, tau - damping * vi)
             if float(np.abs(h * (_DP_E @ k)).max()) > _TOLERANCE:
                 return _SPLIT
-            if vmax is not None and not _clear_of_limits(
-                y[n:], yi[n:], k[0, n:], k[6, n:], h, vmax
-            ):
+            if vlim is not None and not _clear_of_limits(
+                y[n:].tolist(), yi[n:].tolist(), k[0, n:].tolist(), k[6, n:].tolist(),
+                h, vlim,
+            ):  # fmt: skip
                 return None
             y = yi
             k[0] = k[6]  # first same as last
