@@ -699,6 +699,46 @@ vsf_bound_flags(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     return PyLong_FromLong(bound_flags(v[0], v[1], v[2], v[3]));
 }
 
+/* new_bounds(lo, hi, vlo, vhi) -> Bounds, its flags set, without __init__.
+ *
+ * The object is trajscale.filter.Bounds with its slots filled (with the
+ * numbers given, as they are) as its __init__ and
+ * __post_init__ would: the frozen dataclass's construction costs about a
+ * microsecond, this a tenth of it. */
+static PyObject *
+vsf_new_bounds(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)mod;
+    if (nargs != 4) {
+        PyErr_SetString(PyExc_TypeError, "new_bounds() takes 4 arguments");
+        return NULL;
+    }
+    if (bounds_type == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "trajscale._vsf: not configured");
+        return NULL;
+    }
+    double v[4];
+    for (int i = 0; i < 4; i++)
+        if (as_double(args[i], &v[i]))
+            return NULL;
+    PyTypeObject *tp = (PyTypeObject *)bounds_type;
+    PyObject *b = tp->tp_alloc(tp, 0);
+    if (b == NULL)
+        return NULL;
+    PyObject *flags = PyLong_FromLong(bound_flags(v[0], v[1], v[2], v[3]));
+    if (flags == NULL) {
+        Py_DECREF(b);
+        return NULL;
+    }
+    Py_ssize_t offs[4] = {off_lo, off_hi, off_vlo, off_vhi};
+    for (int i = 0; i < 4; i++) {
+        Py_INCREF(args[i]);
+        *(PyObject **)((char *)b + offs[i]) = args[i];
+    }
+    *(PyObject **)((char *)b + off_flags) = flags;
+    return b;
+}
+
 static Py_ssize_t
 slot_offset(PyObject *type, PyObject *name)
 {
@@ -747,6 +787,8 @@ static PyMethodDef vsf_methods[] = {
      "run(filter, r, r_dot, bounds, table, x, x_dot, u, status): the batch."},
     {"bound_flags", (PyCFunction)(void (*)(void))vsf_bound_flags,
      METH_FASTCALL, "bound_flags(lo, hi, vlo, vhi) -> status bits (-1: NaN)."},
+    {"new_bounds", (PyCFunction)(void (*)(void))vsf_new_bounds, METH_FASTCALL,
+     "new_bounds(lo, hi, vlo, vhi) -> Bounds, as Bounds(lo, hi, vlo, vhi)."},
     {"configure", vsf_configure, METH_VARARGS,
      "configure(Bounds, step_error): register the Bounds type and errors."},
     {NULL},

@@ -28,7 +28,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from .filter import Bounds
+from .filter import Bounds, _new_bounds
 from .guard import VelocityGuard
 from .path import Path
 from .robot import Robot
@@ -132,7 +132,7 @@ class BoundsEstimator:
             if v_c < vel_max:
                 vel_max = v_c
                 self.velocity_joint = -1  # set by the guard, not by a joint
-        return Bounds(acc_min, acc_max, 0.0, vel_max)
+        return _new_bounds(acc_min, acc_max, 0.0, vel_max)
 
     def terms(self, x: float, x_dot: float, q: np.ndarray, q_dot: np.ndarray) -> None:
         """The computed-torque terms (9)-(11) of the period, no bounds.

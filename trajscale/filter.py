@@ -612,6 +612,12 @@ def _step_error(code, r, r_dot, bounds, lo, hi, vlo, vhi, u, x_next, xd_next):
 
 if _vsf is not None:
     _vsf.configure(Bounds, _step_error)
+    #: ``Bounds(lo, hi, vlo, vhi)``, a tenth of its cost (the per-period path).
+    _new_bounds = _vsf.new_bounds
+else:
+    _new_bounds = Bounds
+
+if _vsf is not None:
 
     class VSFilter(_vsf.VSFilterCore):  # noqa: D101 (the reference's)
         __doc__ = PyVSFilter.__doc__

@@ -246,9 +246,8 @@ class MeasurementScreen:
             if pred is None or self._rebase or self.noise_q.count < self.warmup:
                 q_use, self._rebase, self._wait = qc, False, 0
             else:
-                nu = [a - b for a, b in zip(qc, pred, strict=True)]
                 tol = self._tolerance(dt)
-                if all(-t <= x <= t for x, t in zip(nu, tol, strict=True)):
+                if all(-t <= a - b <= t for a, b, t in zip(qc, pred, tol, strict=True)):
                     self._cand = None
                     if self._wait:  # back after a jump: used once it holds
                         self._wait -= 1
@@ -257,6 +256,7 @@ class MeasurementScreen:
                 else:
                     jump = True
                     self._wait = self.confirm
+                    nu = [a - b for a, b in zip(qc, pred, strict=True)]
                     found = self._candidate(nu, tol)
                     if found is not None:
                         self.offset = [

@@ -307,6 +307,7 @@ class Spline(Path):
                 hint="give joint positions of a sensible size [m or rad]",
             )
         self._coef = coef
+        self._coef_seg = list(coef)  # one (4, n) block per segment
         self._breaks = knots.tolist()
 
     def _segment(self, x: float) -> int:
@@ -317,15 +318,12 @@ class Spline(Path):
         i = self._segment(x)
         t = x - self._breaks[i]
         t2 = t * t
-        # Rows: the monomials 1, t, t^2, t^3 and their first two derivatives.
+        # Rows: the monomials 1, t, t^2, t^3 and their first two derivatives
+        # (a flat tuple is cheaper to convert than nested lists).
         powers = np.array(
-            [
-                [1.0, t, t2, t2 * t],
-                [0.0, 1.0, 2.0 * t, 3.0 * t2],
-                [0.0, 0.0, 2.0, 6.0 * t],
-            ]
-        )
-        out = powers @ self._coef[i]
+            (1.0, t, t2, t2 * t, 0.0, 1.0, 2.0 * t, 3.0 * t2, 0.0, 0.0, 2.0, 6.0 * t)
+        ).reshape(3, 4)
+        out = powers @ self._coef_seg[i]
         return out[0], out[1], out[2]
 
     def _segments(self, xs: np.ndarray) -> np.ndarray:
