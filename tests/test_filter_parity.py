@@ -299,3 +299,16 @@ def test_the_pure_python_fallback_runs_on_its_own():
     b = Bounds(-2.0, 1.0, 0.0, 0.5)
     tr = filter_reference(np.linspace(0, 3, 3000), None, b, 1e-3)
     assert out.stdout.split() == [repr(float(tr.x[-1])), repr(float(tr.x_dot.sum()))]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.tuples(bound(), bound(), bound(), st.one_of(bound(), st.just(math.nan))))
+def test_the_kernel_builds_the_same_bounds(values):
+    """The per-period path's ``_new_bounds`` is ``Bounds(...)``: fields,
+    flags, equality, hash, repr."""
+    a, b = vsf._new_bounds(*values), Bounds(*values)
+    assert type(a) is Bounds
+    assert a.as_tuple() == b.as_tuple() or math.isnan(values[3])
+    assert a._flags == b._flags and repr(a) == repr(b)
+    if not math.isnan(values[3]):
+        assert a == b and hash(a) == hash(b)
