@@ -1,10 +1,13 @@
 """Cost of the ATLS filter: microseconds per ``VSFilter.step`` call.
 
 Run with ``python benchmarks/bench_filter.py``. Prints, for a few regimes,
-the median over several runs of the time per call, and the ratio to two
-baselines measured in the same run: a bare Python double-integrator update
-(the floor any pure-Python filter pays) and the literal transcription of the
-paper's equations used by the tests (``tests/reference_vsf.py``).
+the median over several runs of the time per call of ``VSFilter.step`` (the
+compiled kernel where it is built: ``trajscale.filter.IMPLEMENTATION``) and
+of the offline ``filter_reference`` per sample, each next to its ratio to
+baselines measured in the same run: the pure-Python law (``PyVSFilter``,
+``py_filter_reference``), a bare Python double-integrator update (the floor
+any pure-Python filter pays) and the literal transcription of the paper's
+equations used by the tests (``tests/reference_vsf.py``).
 """
 
 from __future__ import annotations
@@ -17,6 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from trajscale import Bounds, VSFilter, filter_reference
+from trajscale import filter as vsf
+from trajscale.filter import PyVSFilter, py_filter_reference
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import reference_vsf  # noqa: E402
@@ -43,8 +48,8 @@ def scenario(name):
     return r.tolist(), rd.tolist(), b
 
 
-def time_step(r, rd, b):
-    f = VSFilter(T)
+def time_step(r, rd, b, cls=VSFilter):
+    f = cls(T)
     step = f.step
     t0 = time.perf_counter()
     for k in range(N):
@@ -78,9 +83,10 @@ def time_literal(r, rd, b):
     return (time.perf_counter() - t0) / N
 
 
-def time_offline(r, rd, b):
+def time_offline(r, rd, b, fn=filter_reference):
+    r, rd = np.asarray(r), np.asarray(rd)
     t0 = time.perf_counter()
-    filter_reference(r, rd, b, T)
+    fn(r, rd, b, T)
     return (time.perf_counter() - t0) / N
 
 
@@ -90,13 +96,13 @@ def median_us(fn, *args):
 
 def main():
     print(
-        f"VSFilter.step, {N} calls per run, median of {RUNS} runs, "
-        f"Python {sys.version.split()[0]}"
+        f"VSFilter.step ({vsf.IMPLEMENTATION}), {N} calls per run, median of "
+        f"{RUNS} runs, Python {sys.version.split()[0]}"
     )
     head = (
-        f"{'regime':32s} {'step [us]':>10s} {'offline [us]':>13s} "
+        f"{'regime':32s} {'step [us]':>10s} {'Python [us]':>12s} {'x Python':>9s} "
         f"{'bare [us]':>10s} {'x bare':>7s} {'literal [us]':>13s} "
-        f"{'x literal':>9s}"
+        f"{'offline [ns]':>13s} {'x Python':>9s}"
     )
     print(head)
     print("-" * len(head))
@@ -108,17 +114,19 @@ def main():
     ):
         r, rd, b = scenario(name)
         step = median_us(time_step, r, rd, b)
+        py = median_us(time_step, r, rd, b, PyVSFilter)
         offline = median_us(time_offline, r, rd, b)
+        offline_py = median_us(time_offline, r, rd, b, py_filter_reference)
         bare = median_us(time_bare, r, rd, b)
         lit = (
             f"{median_us(time_literal, r, rd, b):13.2f}"
             if b.in_domain
             else f"{'n/a':>13s}"
         )
-        ratio = f"{float(lit) / step:9.2f}" if b.in_domain else f"{'n/a':>9s}"
         print(
-            f"{name:32s} {step:10.2f} {offline:13.2f} {bare:10.2f} "
-            f"{step / bare:7.2f} {lit} {ratio}"
+            f"{name:32s} {step:10.3f} {py:12.2f} {step / py:9.3f} {bare:10.2f} "
+            f"{step / bare:7.2f} {lit} {offline * 1e3:13.1f} "
+            f"{offline / offline_py:9.4f}"
         )
 
 

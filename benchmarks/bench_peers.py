@@ -32,7 +32,7 @@ saturation [N or N m] and of the desired joint velocity ``Gamma'(x) xdot``
 exclude zero acceleration or are empty (``FilterStatus.INFEASIBLE``; for the
 Ruckig and unscaled rows computed from the recorded bounds the same way),
 with the first one; ``loop``, wall time per period of the whole closed loop
-(bounds, scaler, torque, RK4 plant: the plant dominates); ``scaler``, wall
+(bounds, scaler, torque, plant); ``scaler``, wall
 time per period of the scaler alone (``VSFilter.step`` replayed on the
 row's recorded bounds, or ``RuckigScaler.step``); how the run ended. Each
 online run lasts until the robot is at rest at the path end
