@@ -222,3 +222,31 @@ def test_adaptive_periods_stay_within_1e9_of_the_rk4_on_every_config(name):
         )
     assert worst <= 1e-9
     assert plant.rk4_periods < 0.5 * res.t.size
+
+
+def test_saturated_periods_of_the_xy_robot_match_the_rk4(xy):
+    """Pushed into its velocity limits, held there, pulled back, then random
+    forces: each period of the exact step, from the RK4's state, within
+    1e-12 of the RK4's own period (holds, clips and releases included), and
+    none of them left to the RK4."""
+    rng = np.random.default_rng(3)
+    fast = Plant(xy, np.zeros(2))
+    rk4 = Plant(xy, np.zeros(2), integrator="rk4")
+    worst, at_limit = 0.0, 0
+    for k in range(1500):
+        if k < 600:
+            tau = np.array([15.0, 15.0 if k % 200 < 150 else -15.0])
+        else:
+            tau = rng.uniform(-15.0, 15.0, 2)
+        fast.q, fast.q_dot = rk4.q.copy(), rk4.q_dot.copy()
+        fast.advance(tau, 1e-3)
+        rk4.advance(tau, 1e-3)
+        at_limit += int(np.any(np.abs(rk4.q_dot) == xy.velocity_limit))
+        worst = max(
+            worst,
+            float(np.abs(fast.q - rk4.q).max()),
+            float(np.abs(fast.q_dot - rk4.q_dot).max()),
+        )
+    assert worst <= 1e-12
+    assert at_limit > 150
+    assert fast.rk4_periods == 0

@@ -308,7 +308,9 @@ class Plant:
         steps = max(1, math.ceil(duration / self.max_step - 1e-9))
         if self._step is not None:
             tau_a = np.asarray(tau, dtype=float)
-            out = self._step(self.q, self.q_dot, tau_a, duration, steps, self._vlim)
+            out = self._step(
+                self.q, self.q_dot, tau_a, duration, steps, self._vlim, self._vmax
+            )
             if out is not None:
                 self.q, self.q_dot = out
                 self.t += duration
@@ -472,15 +474,24 @@ class _ExactStep:
             self._a.tolist(),
         )
         self._n = n
-        self._maps: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._maps: dict[tuple, tuple[list, list, list]] = {}
 
-    def _map(self, T: float):
-        """Rows of ``[q1; v1] = M [q0; v0; tau - g]`` and of ``Phi``, as lists."""
-        maps = self._maps.get(T)
+    def _map(self, T: float, held: tuple[int, ...] = ()):
+        """Rows of ``[q1; v1] = M [q0; v0; tau - g]`` and of ``Phi``, as lists.
+
+        ``held``: joints whose acceleration is zeroed (the velocity
+        saturation's), ``v' = P (c - A v)`` with ``P`` the identity less them.
+        """
+        maps = self._maps.get((T, held))
         if maps is None:
             n, eye = self._n, np.eye(self._n)
+            a, hinv = self._a, self._hinv
+            if held:
+                free = np.ones(n)
+                free[list(held)] = 0.0
+                a, hinv = a * free[:, None], hinv * free[:, None]
             big = np.zeros((3 * n, 3 * n))
-            big[:n, :n] = -self._a * T
+            big[:n, :n] = -a * T
             big[:n, n : 2 * n] = eye * T
             big[n : 2 * n, 2 * n :] = eye * T
             e = _expm(big)
@@ -488,13 +499,21 @@ class _ExactStep:
             m = np.zeros((2 * n, 3 * n))
             m[:n, :n] = eye
             m[:n, n : 2 * n] = psi1
-            m[:n, 2 * n :] = psi2 @ self._hinv
+            m[:n, 2 * n :] = psi2 @ hinv
             m[n:, n : 2 * n] = phi
-            m[n:, 2 * n :] = psi1 @ self._hinv
-            maps = self._maps[T] = (m[:n].tolist(), m[n:].tolist(), phi.tolist())
+            m[n:, 2 * n :] = psi1 @ hinv
+            maps = (m[:n].tolist(), m[n:].tolist(), phi.tolist())
+            self._maps[(T, held)] = maps
         return maps
 
-    def __call__(self, q, v, tau, T, steps, vlim):
+    def _accel(self, f, v):
+        """``H^-1 (tau - g) - H^-1 F v`` [joint units/s^2], lists."""
+        return [
+            sum(map(_mul, h, f)) - sum(map(_mul, a, v))
+            for h, a in zip(self._hinv_l, self._a_l, strict=True)
+        ]
+
+    def __call__(self, q, v, tau, T, steps, vlim, vmax):
         # Python floats: for the few joints of such robots a tenth of the
         # cost of the NumPy products.
         rows_q, rows_v, phi = self._map(T)
@@ -504,14 +523,46 @@ class _ExactStep:
         q1 = [sum(map(_mul, row, s)) for row in rows_q]
         v1 = [sum(map(_mul, row, s)) for row in rows_v]
         if vlim is not None:
-            a0 = [
-                sum(map(_mul, h, f)) - sum(map(_mul, a, vl))
-                for h, a in zip(self._hinv_l, self._a_l, strict=True)
-            ]
+            a0 = self._accel(f, vl)
             a1 = [sum(map(_mul, row, a0)) for row in phi]
             if not _clear_of_limits(vl, v1, a0, a1, T, vlim):
-                return None
+                return self._saturated(q.tolist(), vl, f, T, steps, vmax)
         return np.array(q1), np.array(v1)
+
+    def _saturated(self, q, v, f, T, steps, vmax):
+        """The fixed-step RK4's saturation on its own grid, each step exact.
+
+        On each of the ``steps`` steps of the RK4 (at most ``max_step``) a
+        joint at its velocity limit whose acceleration pushes it outward is
+        held (its acceleration zeroed), the others move exactly, and the
+        velocities are clipped at the end, as :func:`_rk4` does. The RK4
+        decides the hold at each of its stages: where a held or pinned
+        joint's acceleration changes sign within a step ``None`` is
+        returned, and the RK4 itself runs.
+        """
+        h = T / steps
+        n = self._n
+        for _ in range(steps):
+            pinned = [
+                (i, 1.0 if v[i] > 0.0 else -1.0)
+                for i in range(n)
+                if abs(v[i]) >= vmax[i]
+            ]
+            held = ()
+            if pinned:
+                a = self._accel(f, v)
+                held = tuple(i for i, sign in pinned if a[i] * sign > 0.0)
+            rows_q, rows_v, _ = self._map(h, held)
+            s = q + v + f
+            q = [sum(map(_mul, row, s)) for row in rows_q]
+            v1 = [sum(map(_mul, row, s)) for row in rows_v]
+            if pinned:
+                a = self._accel(f, v1)
+                for i, sign in pinned:
+                    if (a[i] * sign > 0.0) != (i in held):
+                        return None
+            v = [min(max(x, -m), m) for x, m in zip(v1, vmax, strict=True)]
+        return np.array(q), np.array(v)
 
 
 # Dormand-Prince 5(4): the stage matrix (its last row the fifth-order
@@ -548,7 +599,7 @@ class _DormandPrince:
         self._n = n = model.nv
         self._k = np.empty((7, 2 * n))
 
-    def __call__(self, q, v, tau, T, steps, vlim):
+    def __call__(self, q, v, tau, T, steps, vlim, vmax):
         sub = 1
         while sub < steps:
             out = self._run(q, v, tau, T / sub, sub, vlim)
