@@ -529,6 +529,46 @@ class _ExactStep:
                 return self._saturated(q.tolist(), vl, f, T, steps, vmax)
         return np.array(q1), np.array(v1)
 
+    def _held_period(self, q, v, f, T, vmax):
+        """The whole period in one exact step, where the RK4's steps all agree.
+
+        That is: the joints at their limit pushing outward at the start
+        still push outward at the end (the RK4 holds them at every step:
+        their velocity stays exactly at the limit), and every other joint
+        stays clear of its limit all along (:func:`_clear_of_limits`), so
+        no clip and no new hold happens within the period. ``None`` if not.
+        """
+        pinned = [
+            (i, 1.0 if x > 0.0 else -1.0)
+            for i, (x, m) in enumerate(zip(v, vmax, strict=True))
+            if abs(x) >= m
+        ]
+        if not pinned:
+            return None
+        a0 = self._accel(f, v)
+        held = tuple(i for i, sign in pinned if a0[i] * sign > 0.0)
+        if len(held) != len(pinned):
+            return None
+        rows_q, rows_v, _ = self._map(T, held)
+        s = q + v + f
+        q1 = [sum(map(_mul, row, s)) for row in rows_q]
+        v1 = [sum(map(_mul, row, s)) for row in rows_v]
+        a1 = self._accel(f, v1)
+        for i, sign in pinned:
+            if a1[i] * sign <= 0.0:
+                return None
+        free = [i for i in range(self._n) if i not in held]
+        if not _clear_of_limits(
+            [v[i] for i in free],
+            [v1[i] for i in free],
+            [a0[i] for i in free],
+            [a1[i] for i in free],
+            T,
+            [vmax[i] * (1.0 - 1e-9) for i in free],
+        ):
+            return None
+        return np.array(q1), np.array(v1)
+
     def _saturated(self, q, v, f, T, steps, vmax):
         """The fixed-step RK4's saturation on its own grid, each step exact.
 
@@ -540,8 +580,11 @@ class _ExactStep:
         joint's acceleration changes sign within a step ``None`` is
         returned, and the RK4 itself runs.
         """
-        h = T / steps
         n = self._n
+        whole = self._held_period(q, v, f, T, vmax)
+        if whole is not None:
+            return whole
+        h = T / steps
         for _ in range(steps):
             pinned = [
                 (i, 1.0 if v[i] > 0.0 else -1.0)
