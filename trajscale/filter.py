@@ -55,6 +55,16 @@ NaN anywhere, infinite ``r``/``r_dot`` or magnitudes beyond ``1e100`` raise
 :class:`ValueError`: those are bugs in the caller, not bounds. So do bounds
 that would take the state beyond ``1e100`` (the state is left as it was),
 and a period ``dt`` outside ``[1e-100, 1e100]`` s.
+
+Implementation
+--------------
+:class:`VSFilter` and :func:`filter_reference` run the compiled kernel
+``trajscale._vsf`` (``trajscale/_vsf.c``) where the install built it, and
+:class:`PyVSFilter` (this module's Python, the readable reference) where it
+did not or the environment variable ``TRAJSCALE_PURE_PYTHON`` is set;
+:data:`IMPLEMENTATION` tells which. The kernel transcribes the functions
+below operation by operation, without floating-point contraction: both
+give the same bits (``tests/test_filter_parity.py``).
 """
 
 from __future__ import annotations
@@ -614,10 +624,6 @@ if _vsf is not None:
     _vsf.configure(Bounds, _step_error)
     #: ``Bounds(lo, hi, vlo, vhi)``, a tenth of its cost (the per-period path).
     _new_bounds = _vsf.new_bounds
-else:
-    _new_bounds = Bounds
-
-if _vsf is not None:
 
     class VSFilter(_vsf.VSFilterCore):  # noqa: D101 (the reference's)
         __doc__ = PyVSFilter.__doc__
@@ -630,6 +636,7 @@ if _vsf is not None:
         reset = PyVSFilter.reset
 
 else:
+    _new_bounds = Bounds
     VSFilter = PyVSFilter  # type: ignore[misc]
 
 
