@@ -6,6 +6,7 @@ the kinematic bounds estimator (:class:`BoundsEstimator`) derives, once per
 control period, from the robot's joint torque and velocity limits.
 
 Front doors: :func:`scale_trajectory` runs a YAML config in closed loop;
+:func:`sweep` runs many variants of one (a sweep file) on Dask;
 :class:`OnlineScaler` is the per-period object for a real control loop.
 
 The filter and the exceptions import nothing heavy; the names that need
@@ -55,6 +56,8 @@ _LAZY = {
     "ScalingResult": "scaling",
     "Segment": "path",
     "Spline": "path",
+    "Sweep": "sweeps",
+    "SweepResult": "sweeps",
     "TimeLaw": "timelaw",
     "Trapezoidal": "timelaw",
     "available_robots": "robot",
@@ -63,9 +66,11 @@ _LAZY = {
     "limit_profiles": "robot",
     "load_config": "config",
     "load_robot": "robot",
+    "load_sweep": "sweeps",
     "read_trajectory": "trajectory",
     "scale_trajectory": "scaling",
     "simulate": "scaling",
+    "sweep": "sweeps",
     "write_trajectory": "trajectory",
 }
 
@@ -102,6 +107,8 @@ __all__ = [
     "ScalingResult",
     "Segment",
     "Spline",
+    "Sweep",
+    "SweepResult",
     "TimeLaw",
     "TrajscaleError",
     "Trapezoidal",
@@ -114,9 +121,11 @@ __all__ = [
     "limit_profiles",
     "load_config",
     "load_robot",
+    "load_sweep",
     "read_trajectory",
     "scale_trajectory",
     "simulate",
+    "sweep",
     "write_trajectory",
 ]
 
@@ -146,6 +155,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs
     from .plant import MeasurementNoise, Payload, Plant, PlantMismatch
     from .robot import Robot, available_robots, limit_profiles, load_robot
     from .scaling import ScalingResult, scale_trajectory, simulate
+    from .sweeps import Sweep, SweepResult, load_sweep, sweep
     from .timelaw import Linear, PiecewisePolynomial, TimeLaw, Trapezoidal
     from .trajectory import (
         JointTrajectory,
