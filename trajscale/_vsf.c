@@ -36,6 +36,9 @@
 #define VEL_EMPTY 32
 #define VEL_OUTSIDE 64
 #define NUMERIC_FALLBACK 128
+/* The same bit, with the same meaning, as JerkStatus.LIMIT_CONFLICT. */
+#define LIMIT_CONFLICT 8192
+#define MUST (ACC_NO_BRAKE | ACC_NO_ACCEL)
 #define OUT_OF_DOMAIN \
     (INFINITE_BOUND | ACC_NO_BRAKE | ACC_NO_ACCEL | ACC_EMPTY | VEL_EMPTY)
 
@@ -44,6 +47,7 @@
 #define ERR_RDOT 2
 #define ERR_NAN_BOUND 3
 #define ERR_STATE 4
+#define ERR_INF_FLOOR 5
 
 /* ------------------------------------------------------------ the law */
 
@@ -259,6 +263,10 @@ step_core(double T, double x, double xd, double r, double r_dot, double lo,
             out->error = ERR_NAN_BOUND;
             return;
         }
+        if (vlo == INFINITY) { /* no finite velocity is allowed */
+            out->error = ERR_INF_FLOOR;
+            return;
+        }
         if (status & VEL_EMPTY)
             vhi = vlo;
     }
@@ -309,6 +317,8 @@ step_core(double T, double x, double xd, double r, double r_dot, double lo,
         if (u < fl)
             u = fl;
     }
+    if ((status & MUST) && (u > hi || (lo > 0.0 && xd + T * lo > vhi)))
+        status |= LIMIT_CONFLICT; /* the floor beat U+, or U- beat vel_max */
     /* State update (17): exact discretisation of the double integrator. */
     double xd_next = xd + T * u;
     if (xd >= vlo && vlo > xd_next)
@@ -462,7 +472,7 @@ core_step(CoreObject *self, PyObject *const *args, Py_ssize_t nargs)
     if (as_double(args[0], &r) || as_double(args[1], &r_dot) ||
         read_bounds(args[2], &lo, &hi, &vlo, &vhi, &flags))
         return NULL;
-    StepOut o;
+    StepOut o = {0};
     step_core(self->dt, self->x, self->x_dot, r, r_dot, lo, hi, vlo, vhi,
               flags, &o);
     if (o.error)
@@ -625,7 +635,7 @@ vsf_run(PyObject *mod, PyObject *args)
         long status = f->status;
         double lo = 0, hi = 0, vlo = 0, vhi = 0;
         long flags = 0;
-        StepOut o;
+        StepOut o = {0};
         if (!have_table && seq == NULL &&
             read_bounds(bounds, &lo, &hi, &vlo, &vhi, &flags) < 0)
             goto release_t;

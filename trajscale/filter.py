@@ -658,7 +658,8 @@ def _step_error(code, r, r_dot, bounds, lo, hi, vlo, vhi, u, x_next, xd_next):
     """Raise the :class:`ValueError` of :meth:`PyVSFilter.step` for the kernel.
 
     ``code``: 1 ``r`` not finite, 2 ``r_dot``, 3 a bound is NaN, 4 the state
-    would leave +-1e100; ``bounds`` is ``None`` for a row of a table.
+    would leave +-1e100, 5 a velocity floor of +inf; ``bounds`` is ``None``
+    for a row of a table.
     """
     if code == 1:
         _check_finite("r", r)
@@ -668,6 +669,11 @@ def _step_error(code, r, r_dot, bounds, lo, hi, vlo, vhi, u, x_next, xd_next):
         bounds = Bounds(lo, hi, vlo, vhi)
     if code == 3:
         raise ValueError(f"{bounds!r}: a bound is NaN")
+    if code == 5:
+        raise ValueError(
+            f"{bounds!r}: a velocity floor of +inf would take the state "
+            f"beyond +-{_MAX_ABS:g}"
+        )
     raise ValueError(
         f"{bounds!r} with u = {u!r}: the step would take the state to "
         f"x = {x_next!r}, x_dot = {xd_next!r}, beyond +-{_MAX_ABS:g}"
