@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -192,13 +190,13 @@ def test_adaptive_periods_stay_within_1e9_of_the_rk4_on_every_config(name):
     """Each period of a closed-loop run made with the fixed-step RK4 at the
     config's max_step, integrated again from the same state and torque by
     the adaptive integrator: positions and velocities within 1e-9 (m or
-    rad, per second too) of the RK4's, and most periods by the fast step
-    (the rest, near the velocity limits, by the RK4 itself)."""
+    rad, per second too) of the RK4's, and every period clear of the
+    velocity limits by the fast step (near them, the RK4 itself)."""
     cfg = Config.from_dict(
         yaml.safe_load((configs_dir() / name).read_text()), source=name
     )
-    cfg = dataclasses.replace(
-        cfg, simulation=dataclasses.replace(cfg.simulation, integrator="rk4")
+    cfg = cfg.model_copy(
+        update={"simulation": cfg.simulation.model_copy(update={"integrator": "rk4"})}
     )
     sc = cfg.build()
     res = run_config(cfg, sc, duration=0.5)
@@ -211,17 +209,25 @@ def test_adaptive_periods_stay_within_1e9_of_the_rk4_on_every_config(name):
         mismatch=cfg.simulation.plant,
     )
     off = (res.scaler_status & int(ScalerStatus.TORQUE_OFF)) != 0
-    worst = 0.0
+    # Periods where a joint comes within 5 % of its velocity limit, where
+    # the saturation can act and the RK4 itself may be needed.
+    near = np.abs(res.q_dot) >= 0.95 * sc.robot.velocity_limit
+    near = np.any(near[:-1] | near[1:], axis=1)
+    worst, fell_back = 0.0, np.zeros(res.t.size - 1, dtype=bool)
     for k in range(res.t.size - 1):
         plant.q, plant.q_dot = res.q[k].copy(), res.q_dot[k].copy()
+        before = plant.rk4_periods
         plant.advance(res.tau[k], T, brake=bool(off[k]))
+        fell_back[k] = plant.rk4_periods > before
         worst = max(
             worst,
             float(np.abs(plant.q - res.q[k + 1]).max()),
             float(np.abs(plant.q_dot - res.q_dot[k + 1]).max()),
         )
     assert worst <= 1e-9
-    assert plant.rk4_periods < 0.5 * res.t.size
+    # The fast step everywhere clear of the velocity limits (the catalogue's
+    # time-optimal runs ride them for long stretches: there the RK4 runs).
+    assert np.any(~near) and not np.any(fell_back & ~near)
 
 
 def test_saturated_periods_of_the_xy_robot_match_the_rk4(xy):

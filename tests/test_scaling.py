@@ -8,7 +8,6 @@ inside ``[U-, U+]`` at every step and the commanded torques within 15 N.
 
 from __future__ import annotations
 
-import dataclasses
 import importlib.util
 import json
 import sys
@@ -135,8 +134,8 @@ def test_the_plant_integrators_agree_on_the_paper_figures(
     robot's linear dynamics) and the fixed-step RK4 at the config's 1e-4 s
     give the same e_max, well beyond the paper's 4 digits."""
     cfg = load_config(PAPER)
-    rk4 = dataclasses.replace(
-        cfg, simulation=dataclasses.replace(cfg.simulation, integrator="rk4")
+    rk4 = cfg.model_copy(
+        update={"simulation": cfg.simulation.model_copy(update={"integrator": "rk4"})}
     )
     assert cfg.simulation.integrator == "adaptive"
     res = scale_trajectory(rk4, use_filter=use_filter)
