@@ -31,8 +31,8 @@ saturation [N or N m] and of the desired joint velocity ``Gamma'(x) xdot``
 [m/s or rad/s] (0: never above); ``infeasible``, the periods whose bounds
 are empty or where a limit could not be held (``FilterStatus.INFEASIBLE``;
 for the Ruckig and unscaled rows, the empty intervals of the recorded
-bounds), with the first one; ``loop``, wall time per period of the whole closed loop
-(bounds, scaler, torque, RK4 plant: the plant dominates); ``scaler``, wall
+bounds), with the first one; ``loop``, wall time per period of the whole
+closed loop (bounds, scaler, torque, plant); ``scaler``, wall
 time per period of the scaler alone (``VSFilter.step`` replayed on the
 row's recorded bounds, or ``RuckigScaler.step``); how the run ended. Each
 online run lasts until the robot is at rest at the path end

@@ -5,9 +5,20 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+import yaml
 from scipy.integrate import solve_ivp
 
-from trajscale import MeasurementNoise, Payload, Plant, PlantMismatch, load_robot
+from trajscale import (
+    MeasurementNoise,
+    Payload,
+    Plant,
+    PlantMismatch,
+    ScalerStatus,
+    load_robot,
+)
+from trajscale._resources import configs_dir
+from trajscale.config import Config
+from trajscale.scaling import run_config
 
 M = np.array([23.90 + 3.88, 3.88])  # joint-space masses of the XY robot [kg]
 B = np.array([1.5e-3, 2.8e-3])  # [N s/m]
@@ -171,3 +182,77 @@ def test_brakes_stop_each_joint_at_its_torque_limit_deceleration(xy):
     q_held = plant.q.copy()
     plant.advance(np.zeros(2), 0.5, brake=True)
     np.testing.assert_array_equal(plant.q, q_held)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("name", sorted(p.name for p in configs_dir().glob("*.yaml")))
+def test_adaptive_periods_stay_within_1e9_of_the_rk4_on_every_config(name):
+    """Each period of a closed-loop run made with the fixed-step RK4 at the
+    config's max_step, integrated again from the same state and torque by
+    the adaptive integrator: positions and velocities within 1e-9 (m or
+    rad, per second too) of the RK4's, and every period clear of the
+    velocity limits by the fast step (near them, the RK4 itself)."""
+    cfg = Config.from_dict(
+        yaml.safe_load((configs_dir() / name).read_text()), source=name
+    )
+    cfg = cfg.model_copy(
+        update={"simulation": cfg.simulation.model_copy(update={"integrator": "rk4"})}
+    )
+    sc = cfg.build()
+    res = run_config(cfg, sc, duration=0.5)
+    T = cfg.controller.period
+    plant = Plant(
+        sc.robot,
+        res.q[0],
+        max_step=cfg.simulation.max_step,
+        velocity_saturation=cfg.simulation.velocity_saturation,
+        mismatch=cfg.simulation.plant,
+    )
+    off = (res.scaler_status & int(ScalerStatus.TORQUE_OFF)) != 0
+    # Periods where a joint comes within 5 % of its velocity limit, where
+    # the saturation can act and the RK4 itself may be needed.
+    near = np.abs(res.q_dot) >= 0.95 * sc.robot.velocity_limit
+    near = np.any(near[:-1] | near[1:], axis=1)
+    worst, fell_back = 0.0, np.zeros(res.t.size - 1, dtype=bool)
+    for k in range(res.t.size - 1):
+        plant.q, plant.q_dot = res.q[k].copy(), res.q_dot[k].copy()
+        before = plant.rk4_periods
+        plant.advance(res.tau[k], T, brake=bool(off[k]))
+        fell_back[k] = plant.rk4_periods > before
+        worst = max(
+            worst,
+            float(np.abs(plant.q - res.q[k + 1]).max()),
+            float(np.abs(plant.q_dot - res.q_dot[k + 1]).max()),
+        )
+    assert worst <= 1e-9
+    # The fast step everywhere clear of the velocity limits (the catalogue's
+    # time-optimal runs ride them for long stretches: there the RK4 runs).
+    assert np.any(~near) and not np.any(fell_back & ~near)
+
+
+def test_saturated_periods_of_the_xy_robot_match_the_rk4(xy):
+    """Pushed into its velocity limits, held there, pulled back, then random
+    forces: each period of the exact step, from the RK4's state, within
+    1e-12 of the RK4's own period (holds, clips and releases included), and
+    none of them left to the RK4."""
+    rng = np.random.default_rng(3)
+    fast = Plant(xy, np.zeros(2))
+    rk4 = Plant(xy, np.zeros(2), integrator="rk4")
+    worst, at_limit = 0.0, 0
+    for k in range(1500):
+        if k < 600:
+            tau = np.array([15.0, 15.0 if k % 200 < 150 else -15.0])
+        else:
+            tau = rng.uniform(-15.0, 15.0, 2)
+        fast.q, fast.q_dot = rk4.q.copy(), rk4.q_dot.copy()
+        fast.advance(tau, 1e-3)
+        rk4.advance(tau, 1e-3)
+        at_limit += int(np.any(np.abs(rk4.q_dot) == xy.velocity_limit))
+        worst = max(
+            worst,
+            float(np.abs(fast.q - rk4.q).max()),
+            float(np.abs(fast.q_dot - rk4.q_dot).max()),
+        )
+    assert worst <= 1e-12
+    assert at_limit > 150
+    assert fast.rk4_periods == 0

@@ -46,6 +46,7 @@ from ._numbers import parse_number
 from ._yaml import YamlLoadError, load_yaml
 from .exceptions import ConfigError
 from .plant import (
+    INTEGRATORS,
     NOISE_DISTRIBUTIONS,
     MeasurementNoise,
     Payload,
@@ -432,6 +433,13 @@ class ControllerConfig(_Section):
         return self
 
 
+def _integrator(value) -> str:
+    names = list(INTEGRATORS)
+    if not isinstance(value, str) or value not in INTEGRATORS:
+        raise _fail(f"unknown integrator {_show(value)}", "one of " + ", ".join(names))
+    return value
+
+
 def _distribution(value) -> str:
     names = list(NOISE_DISTRIBUTIONS)
     if not isinstance(value, str):
@@ -494,12 +502,19 @@ class SimulationConfig(_Section):
     [kg], ``com`` [m] and ``inertia`` [kg m^2] in the tool frame, an
     optional ``frame``), a ``mass_scale`` and a ``friction_scale`` (one
     number, or one per joint).
+
+    ``integrator`` is the plant's, ``"adaptive"`` (the default) or
+    ``"rk4"`` (:data:`~trajscale.plant.INTEGRATORS`): ``max_step`` is the
+    fixed-step RK4's step, wherever the adaptive one leaves a period to it.
     """
 
     duration: _num(positive=True, optional=True) = Field(
         None, description="[s]; default (or null) the time-law's + 2 s"
     )
     max_step: Pos = Field(1e-4, description="Runge-Kutta step of the plant [s]")
+    integrator: _field(_integrator, {"enum": list(INTEGRATORS)}) = Field(
+        "adaptive", description="the plant's integrator"
+    )
     velocity_saturation: Flag = True
     noise: Annotated[_Noise, AfterValidator(lambda m: MeasurementNoise(**dict(m)))] = (
         Field(default_factory=MeasurementNoise)
