@@ -27,7 +27,7 @@ from typing import Any
 
 import yaml
 
-__all__ = ["YamlLoadError", "load_yaml"]
+__all__ = ["YamlLoadError", "line_of", "load_yaml", "read_yaml_file"]
 
 #: Deepest nesting of mappings and lists in a config.
 MAX_DEPTH = 32
@@ -196,3 +196,48 @@ def _key_lines(root) -> dict[str, int]:
     if root is not None:
         walk(root, "")
     return out
+
+
+def line_of(lines: dict[str, int], key: str | None) -> int | None:
+    """Line of ``key`` (``"a.b[2].c"``) or of its nearest enclosing key."""
+    while key:
+        if key in lines:
+            return lines[key]
+        cut = max(key.rfind("."), key.rfind("["))
+        key = key[:cut] if cut > 0 else None
+    return None
+
+
+def read_yaml_file(
+    path: str, what: str, max_bytes: int, *, missing_hint=None, size_hint=None
+) -> tuple[Any, dict[str, int]]:
+    """The data and key lines of a bounded YAML file, ``what`` naming it.
+
+    Raises:
+        ConfigError: Missing, unreadable, oversized (beyond ``max_bytes``),
+            not UTF-8 or not YAML, with the file and line where known.
+    """
+    from ._files import InputFileError, read_capped
+    from .exceptions import ConfigError
+
+    try:
+        raw = read_capped(path, max_bytes)
+    except FileNotFoundError:
+        raise ConfigError(f"{what} '{path}' not found", hint=missing_hint) from None
+    except InputFileError as exc:
+        message = f"cannot read {what} '{path}': {exc}"
+        raise ConfigError(message, hint=size_hint) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"not UTF-8 text ({exc.reason} at byte {exc.start})",
+            source=path,
+            line=raw.count(b"\n", 0, exc.start) + 1,
+        ) from None
+    try:
+        return load_yaml(text)
+    except YamlLoadError as exc:
+        raise ConfigError(
+            f"not valid YAML: {exc.message}", source=path, line=exc.line
+        ) from None

@@ -41,9 +41,8 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from ._files import InputFileError, read_capped
 from ._numbers import parse_number
-from ._yaml import YamlLoadError, load_yaml
+from ._yaml import line_of, read_yaml_file
 from .exceptions import ConfigError
 from .plant import (
     INTEGRATORS,
@@ -57,7 +56,6 @@ from .scenario import (
     MAX_STEPS_PER_PERIOD,
     PATH_TYPES,
     Scenario,
-    _line_of,
     _periods_problem,
     build_scenario,
     resolve_gains,
@@ -757,7 +755,7 @@ def _config_error(exc: ValidationError, source, lines) -> ConfigError:
         message = f"expected a mapping {what}, got {_kind(value)}"
     else:  # not one of ours: pydantic's own words
         message = err["msg"]
-    line = _line_of(lines, key)
+    line = line_of(lines, key)
     return ConfigError(
         message, key=key or "config", source=source, line=line, hint=hint
     )
@@ -782,31 +780,12 @@ def load_config(path: str | os.PathLike) -> Config:
             error, or any schema problem, with the file and line.
     """
     path = os.fspath(path)
-    try:
-        raw = read_capped(path, MAX_CONFIG_BYTES)
-    except FileNotFoundError:
-        raise ConfigError(
-            f"config file '{path}' not found",
-            hint="give the path to a YAML file; ready ones are in configs/",
-        ) from None
-    except InputFileError as exc:
-        raise ConfigError(
-            f"cannot read config file '{path}': {exc}",
-            hint="give a YAML file (configs are a few kB; "
-            f"at most {MAX_CONFIG_BYTES // 2**10} KiB)",
-        ) from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(
-            f"not UTF-8 text ({exc.reason} at byte {exc.start})",
-            source=path,
-            line=raw.count(b"\n", 0, exc.start) + 1,
-        ) from None
-    try:
-        data, lines = load_yaml(text)
-    except YamlLoadError as exc:
-        raise ConfigError(
-            f"not valid YAML: {exc.message}", source=path, line=exc.line
-        ) from None
+    data, lines = read_yaml_file(
+        path,
+        "config file",
+        MAX_CONFIG_BYTES,
+        missing_hint="give the path to a YAML file; ready ones are in configs/",
+        size_hint="give a YAML file (configs are a few kB; "
+        f"at most {MAX_CONFIG_BYTES // 2**10} KiB)",
+    )
     return Config.from_dict(data, source=os.path.abspath(path), lines=lines)

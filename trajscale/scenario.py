@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from ._yaml import line_of
 from .cartesian import CARTESIAN_PATH_TYPES
 from .exceptions import ConfigError, TrajscaleError
 from .path import JOINT_PATH_TYPES, Path
@@ -350,7 +351,7 @@ def _check_end(cfg, path: Path, time_law: TimeLaw) -> None:
 def _located(cfg, exc: TrajscaleError) -> TrajscaleError:
     if exc.source is not None or cfg.source is None:
         return exc
-    line = _line_of(cfg.lines, exc.key)
+    line = line_of(cfg.lines, exc.key)
     return type(exc)(
         exc.message, key=exc.key, source=cfg.source, line=line, hint=exc.hint
     )
@@ -448,16 +449,6 @@ def _placement(base) -> Any:
         return pin.SE3.Identity()
     xyz, rpy = base
     return pin.SE3(pin.rpy.rpyToMatrix(*rpy), np.asarray(xyz, dtype=float))
-
-
-def _line_of(lines: Mapping[str, int], key: str | None) -> int | None:
-    """Line of ``key`` or of its nearest enclosing key."""
-    while key:
-        if key in lines:
-            return lines[key]
-        cut = max(key.rfind("."), key.rfind("["))
-        key = key[:cut] if cut > 0 else None
-    return None
 
 
 def _build(registry: Mapping[str, type], spec: Mapping[str, Any], **context):

@@ -307,7 +307,7 @@ def _keys_and_checks(sw: Sweep) -> tuple[list[str], dict[str, int], int]:
 def _check_criteria(sw: Sweep, metric_names: list[str]) -> None:
     import difflib
 
-    from .spec import _line_of
+    from .._yaml import line_of
 
     for name in sw.criteria:
         if name not in metric_names:
@@ -316,7 +316,7 @@ def _check_criteria(sw: Sweep, metric_names: list[str]) -> None:
                 "not a metric of the runs",
                 key=f"pass.{name}",
                 source=sw.source,
-                line=_line_of(sw.lines, f"pass.{name}"),
+                line=line_of(sw.lines, f"pass.{name}"),
                 hint=f"did you mean '{close[0]}'?"
                 if close
                 else "metrics: " + ", ".join(metric_names),

@@ -71,9 +71,8 @@ from typing import Any
 
 import numpy as np
 
-from .._files import InputFileError, read_capped
 from .._numbers import parse_number
-from .._yaml import YamlLoadError, load_yaml
+from .._yaml import line_of, read_yaml_file
 from ..exceptions import ConfigError, TrajscaleError
 
 __all__ = [
@@ -310,7 +309,7 @@ class Sweep:
             source, line = origin.source, origin.line
             if origin.file_lines is not None:
                 rel = k[len(origin.prefix) :].lstrip(".") if origin.prefix else k
-                line = _line_of(origin.file_lines, rel) or 1
+                line = line_of(origin.file_lines, rel) or 1
         message = f"{exc.message} ({self.describe(index)})"
         return type(exc)(message, key=exc.key, source=source, line=line, hint=exc.hint)
 
@@ -347,15 +346,6 @@ def _under(key: str, parent: str) -> bool:
 def _short(value: Any, width: int = 40) -> str:
     text = f"{value:.6g}" if isinstance(value, float) else str(value)
     return text if len(text) <= width else text[: width - 3] + "..."
-
-
-def _line_of(lines: Mapping[str, int], key: str | None) -> int | None:
-    while key:
-        if key in lines:
-            return lines[key]
-        cut = max(key.rfind("."), key.rfind("["))
-        key = key[:cut] if cut > 0 else None
-    return None
 
 
 # --------------------------------------------------------------------------
@@ -576,29 +566,12 @@ def read_yaml(path: str, what: str) -> tuple[Any, dict[str, int]]:
     Raises:
         ConfigError: Missing, unreadable, oversized, not UTF-8 or not YAML.
     """
-    try:
-        raw = read_capped(path, MAX_SWEEP_BYTES)
-    except FileNotFoundError:
-        raise ConfigError(f"{what} '{path}' not found") from None
-    except InputFileError as exc:
-        raise ConfigError(
-            f"cannot read {what} '{path}': {exc}",
-            hint=f"give a YAML file of at most {MAX_SWEEP_BYTES // 2**10} KiB",
-        ) from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(
-            f"not UTF-8 text ({exc.reason} at byte {exc.start})",
-            source=path,
-            line=raw.count(b"\n", 0, exc.start) + 1,
-        ) from None
-    try:
-        return load_yaml(text)
-    except YamlLoadError as exc:
-        raise ConfigError(
-            f"not valid YAML: {exc.message}", source=path, line=exc.line
-        ) from None
+    return read_yaml_file(
+        path,
+        what,
+        MAX_SWEEP_BYTES,
+        size_hint=f"give a YAML file of at most {MAX_SWEEP_BYTES // 2**10} KiB",
+    )
 
 
 class _Loader:
@@ -612,12 +585,12 @@ class _Loader:
             message,
             key=key,
             source=self.source,
-            line=_line_of(self.lines, key),
+            line=line_of(self.lines, key),
             hint=hint,
         )
 
     def origin(self, key: str) -> Origin:
-        return Origin(key=key, source=self.source, line=_line_of(self.lines, key))
+        return Origin(key=key, source=self.source, line=line_of(self.lines, key))
 
     def mapping(self, value, key: str, allowed=None, required=()) -> Mapping:
         if not isinstance(value, Mapping):
