@@ -10,7 +10,10 @@
   time-law slow enough to be feasible at rest everywhere along it (a
   fraction of the velocity limits and of the acceleration the torque limits
   leave against gravity). The online object scales it with the filter like
-  any path, so the bounds hold during the approach too.
+  any path, so the bounds hold during the approach too;
+* :func:`approach_jerk_limits` are its bounds in the third order: constant
+  ones, for a :class:`~trajscale.jerkfilter.JerkFilter`, within which the
+  joint acceleration, jerk, torque and torque-rate limits hold all along it.
 """
 
 from __future__ import annotations
@@ -22,11 +25,13 @@ import pinocchio as pin
 
 from .bounds import BoundsEstimator
 from .filter import Bounds, VSFilter
+from .jerkfilter import ConstantJerkLimits, JerkFilter
 from .path import Path, Segment
+from .pathlimits import LimitMargins, _interval, _tables
 from .robot import Robot
-from .timelaw import Trapezoidal
+from .timelaw import TimeLaw, Trapezoidal
 
-__all__ = ["Leg", "PathLocator", "approach_plan"]
+__all__ = ["Leg", "PathLocator", "approach_jerk_limits", "approach_plan"]
 
 
 class Leg:
@@ -64,12 +69,26 @@ class Leg:
 
     @classmethod
     def approach_to(
-        cls, robot, q_from, q_to, kp, kv, t, period, inertia_weighted=False
+        cls,
+        robot,
+        q_from,
+        q_to,
+        kp,
+        kv,
+        t,
+        period,
+        inertia_weighted=False,
+        third_order: LimitMargins | None = None,
     ) -> Leg | None:
         """The approach from ``q_from`` to ``q_to`` starting at ``t`` [s].
 
-        ``None`` where :func:`approach_plan` finds none. The gains are the
-        estimator's (``inertia_weighted`` as for it).
+        ``None`` where :func:`approach_plan` (or, in the third order,
+        :func:`approach_jerk_limits`) finds none. The gains are the
+        estimator's (``inertia_weighted`` as for it). With ``third_order``
+        (the margins of the limits) a :class:`~trajscale.jerkfilter.JerkFilter`
+        runs it to its end as fast as :func:`approach_jerk_limits` let it,
+        no faster than the trapezoid's cruise; else the paper's filter scales
+        the trapezoid within the estimator's bounds.
         """
         plan = approach_plan(robot, q_from, q_to)
         if plan is None:
@@ -78,7 +97,18 @@ class Leg:
         kbe = BoundsEstimator(
             robot, segment, kp, kv, period=period, inertia_weighted=inertia_weighted
         )
-        leg = cls(segment, law, kbe, VSFilter(period), segment.x_final, approach=True)
+        if third_order is None:
+            filt, limits = VSFilter(period), None
+        else:  # as fast as the bounds let it, at most the cruise
+            limits = approach_jerk_limits(
+                robot, segment, law.v_max, margins=third_order
+            )
+            if limits is None:
+                return None
+            filt, law = JerkFilter(period), _Target(segment.x_final)
+        leg = cls(
+            segment, law, kbe, filt, segment.x_final, approach=True, jerk_limits=limits
+        )
         leg.t_origin = t
         return leg
 
@@ -273,3 +303,92 @@ def approach_plan(
         return None
     segment = Segment(q_from, q_to, x_final=length)
     return segment, Trapezoidal(length, speed * v_path, share * accel)
+
+
+class _Target(TimeLaw):
+    """The reference at ``x_final`` from the start [path units].
+
+    The third-order approach's: its filter goes there as fast as its bounds
+    let it (time-optimal, jerk-limited), which a reference with steps in its
+    acceleration would not let it do cleanly.
+    """
+
+    duration = 0.0
+
+    def __init__(self, x_final: float) -> None:
+        self._x_final = float(x_final)
+
+    def evaluate(self, t):
+        return self._x_final, 0.0, 0.0
+
+
+def approach_jerk_limits(
+    robot: Robot,
+    segment: Segment,
+    speed: float,
+    *,
+    margins: LimitMargins | None = None,
+    samples: int = 17,
+) -> ConstantJerkLimits | None:
+    """Third-order bounds of an approach: constant, for a jerk filter.
+
+    On the straight segment ``q = q_from + x u`` (``u`` a unit vector,
+    ``Gamma'' = Gamma''' = 0``) the joint acceleration is ``u xddot`` and the
+    joint jerk ``u xdddot``, exactly; the torque is ``A xddot + B xdot^2 + G
+    + F xdot`` and its rate ``A xdddot + (A' xdot + 2 B xdot + F) xddot + B'
+    xdot^3 + G' xdot`` (the coefficients of :mod:`trajscale.pathlimits`).
+    The bounds: ``xdot <= speed``; ``|xddot|`` up to the largest
+    acceleration within the joint acceleration limits and within the torque
+    limits at every speed up to ``speed``; ``|xdddot|`` up to the largest
+    jerk within the joint jerk limits for which the torque rate, each of its
+    terms at its worst (``|xddot|`` up to that acceleration, ``xdot`` up to
+    ``speed``), stays within its limit. Each limit is shrunk by its margin;
+    the torque terms are taken at ``samples`` postures along the segment;
+    the viable set keeps the margins' jerk reserve.
+
+    Args:
+        robot: The robot and its limits.
+        segment: The approach (parameter: its length [m or rad]).
+        speed: Largest path velocity [m/s or rad/s], as slow as the
+            second-order approach's cruise (:func:`approach_plan`).
+        margins: Fractions of the limits kept in reserve.
+        samples: Postures along the segment where the torque terms are taken.
+
+    Returns:
+        The bounds (ending at rest at the segment's end); ``None`` if the
+        torque or torque-rate limits leave no acceleration or no finite jerk.
+    """
+    m = margins or LimitMargins()
+    c = _tables(robot, segment, np.linspace(0.0, segment.x_final, samples))
+    unit = np.abs(c[0, 0])
+    A, B, G, F, Ap, Bp, Gp = (c[:, k] for k in (3, 4, 5, 6, 7, 8, 9))
+    moving = unit > 1e-12 * unit.max()
+    v = float(speed)
+
+    def along(limit):  # the path bound of |u_i| y <= limit_i, moving joints
+        return float(np.min(limit[moving] / unit[moving]))
+
+    a = along(robot.acceleration_limit * (1.0 - m.acceleration))
+    # The torque's speed terms are extreme at rest, at v or between.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = np.clip(np.nan_to_num(-F / (2.0 * B), nan=0.0), 0.0, v)
+    tau = robot.torque_limit * (1.0 - m.torque)
+    for s in (0.0, v, vertex):
+        lo, hi = _interval(A, G + B * s * s + F * s, tau)
+        a = min(a, float(np.min(hi)), float(-np.max(lo)))
+    if not a > 0.0:
+        return None
+    drift = (np.abs(Ap) * v + 2.0 * np.abs(B) * v + np.abs(F)) * a
+    drift += np.abs(Bp) * v**3 + np.abs(Gp) * v
+    room = robot.torque_rate_limit * (1.0 - m.torque_rate) - drift
+    if np.any(room <= 0.0):
+        return None
+    live = np.abs(A) > 1e-12 * np.abs(A).max()
+    jerk = along(robot.jerk_limit * (1.0 - m.jerk))
+    if np.any(live):
+        jerk = min(jerk, float(np.min(room[live] / np.abs(A[live]))))
+    if not math.isfinite(jerk):
+        return None
+    return ConstantJerkLimits(
+        v, -a, a, -jerk, jerk, x_final=segment.x_final, reserve=m.jerk_reserve
+    )

@@ -267,6 +267,7 @@ class OnlineScaler:
         self._start_count = 0
         self._rejoin = False  # resume() asked to rejoin the path
         self._refused_start = False  # ... and from its start
+        self._from_hold = False  # ... and from a hold
         self._q_hold: np.ndarray | None = None
         self._g_hold = np.zeros(n)
         self._tau_applied = np.zeros(n)
@@ -312,6 +313,7 @@ class OnlineScaler:
             self._rejoin = True
         if self.guard is None and self.use_filter and self._mode in _STOPPED:
             self._use_guard()
+        self._from_hold = self._mode == _HOLD
         if self._mode in (_HOLD, _OFF):
             self._rejoin = True
         elif self._mode == _STOP and not self._rejoin:
@@ -628,6 +630,8 @@ class OnlineScaler:
 
     def _join(self, q) -> None:
         """Rejoin the path after a resume: from here at rest, or approach it."""
+        if self._from_hold and self.jerk_limits is not None:
+            q = self._q_hold  # the third order's q_d runs on from the hold's
         main = self._leg = self._main
         if self._refused_start:  # a refused start starts at the start
             self._refused_start = False
@@ -644,9 +648,10 @@ class OnlineScaler:
         if np.all(np.abs(q_path - q) <= near):
             main.retime(t)
             return
+        third = None if self.jerk_limits is None else self.jerk_limits.limits.margins
         leg = Leg.approach_to(
             self._plan, q, q_path, self._kp, self._kv, t, self.period,
-            inertia_weighted=self._weighted,
+            inertia_weighted=self._weighted, third_order=third,
         )  # fmt: skip
         if leg is None:  # not feasible: keep holding where the arm is
             self._enter_hold(q)
