@@ -78,3 +78,41 @@ def test_retimed_leg_runs_on_from_the_filter(panda):
     assert r == pytest.approx(0.3, abs=1e-9) and r_dot > 0.0
     assert leg.reference(5.0, 1e-3, frozen=True) == (0.3, 0.0)
     assert leg.reference(4.0, 1e-3, frozen=False)[0] < 0.3
+
+
+def test_second_order_approach_is_the_trapezoid_on_the_paper_filter(panda):
+    # A start refused off the path, then resume(): the online approach is,
+    # period by period and to the last bit, the leg built here as it always
+    # was (the trapezoid of approach_plan on a VSFilter within the
+    # estimator's bounds), stepped on the same measurements.
+    import faultsim as fs
+
+    from trajscale import ScalerStatus
+
+    q_start = panda.path.evaluate(0.0)[0]
+    q0 = q_start + np.array([0.0, 0.1, 0.0, -0.1, 0.0, 0.0, 0.0])
+    scaler = fs.make(panda)
+    assert scaler.jerk_limits is None
+    plant = fs.plant_for(panda, q0=q0)
+    fs.run(scaler, plant, 100)
+    rec = fs.run(scaler, plant, 600, resume_at=(100,), start=100)
+    hits = np.flatnonzero(rec.status & ScalerStatus.APPROACH)
+    first, last = int(hits[0]), int(hits[-1])
+    assert last - first + 1 == hits.size and last < 599  # then the path
+    T = scaler.period
+    segment, law = approach_plan(scaler._plan, rec.q[first], q_start)
+    kbe = BoundsEstimator(
+        scaler._plan, segment, panda.kp, panda.kv, period=T,
+        inertia_weighted=panda.inertia_weighted,
+    )  # fmt: skip
+    leg = Leg(segment, law, kbe, VSFilter(T), segment.x_final, approach=True)
+    leg.t_origin = (100 + first) * T
+    for i in range(first, last + 1):
+        x, x_dot, u, _, bounds, _ = leg.step(
+            (100 + i) * T, T, rec.q[i], rec.q_dot[i], False, None
+        )
+        cmd = rec.commands[i]
+        assert (cmd.x, cmd.x_dot, cmd.x_ddot, cmd.x_dddot) == (x, x_dot, u, 0.0)
+        assert cmd.bounds == bounds
+        np.testing.assert_array_equal(cmd.q_d, kbe.q_path)
+    assert leg.done((100 + last) * T)

@@ -242,3 +242,160 @@ def test_a_fault_stop_brakes_within_the_jerk_limits_then_resumes(franka):
     rec = fs.run(scaler, plant, 900, fault, resume_at=(600,), start=600)
     assert rec.status[-1] & ScalerStatus.FINISHED
     assert fs.at_rest(plant, franka.robot, tol=1e-2)
+
+
+# ---- approach legs in third order
+
+
+def command_usage(commands, tau_cmd, robot, T=1e-3):
+    """Peak limit usage of a command series by differences at ``T``.
+
+    Velocity, acceleration and jerk from the differences of ``q_d`` (the
+    accelerations and jerks also from those of ``q_dot_d``), torque rate from
+    those of ``tau_cmd``.
+    """
+    q_d = np.array([c.q_d for c in commands])
+    q_dot_d = np.array([c.q_dot_d for c in commands])
+    vel = np.diff(q_d, axis=0) / T
+    acc = [np.diff(vel, axis=0) / T, np.diff(q_dot_d, axis=0) / T]
+    jerk = [np.diff(a, axis=0) / T for a in acc]
+    rate = np.diff(np.asarray(tau_cmd), axis=0) / T
+
+    def peak(series, limit):
+        return max(float((np.abs(s) / limit).max()) for s in series)
+
+    return {
+        "velocity": peak([vel], robot.velocity_limit),
+        "acceleration": peak(acc, robot.acceleration_limit),
+        "jerk": peak(jerk, robot.jerk_limit),
+        "torque_rate": peak([rate], robot.torque_rate_limit),
+    }
+
+
+def test_approach_bounds_hold_every_limit_along_the_segment(franka):
+    # Against the limits at 201 postures and over the extreme states of the
+    # bounds (not the 17 postures the bounds were found at).
+    from trajscale.legs import approach_jerk_limits, approach_plan
+    from trajscale.pathlimits import LimitMargins
+
+    robot, m = franka.robot, LimitMargins()
+    rng = np.random.default_rng(5)
+    q_to = franka.path.evaluate(0.3)[0]
+    for _ in range(3):
+        d = rng.normal(size=robot.n)
+        q_from = q_to + rng.uniform(0.05, 0.5) * d / np.linalg.norm(d)
+        segment, law = approach_plan(robot, q_from, q_to)
+        b = approach_jerk_limits(robot, segment, law.v_max, margins=m)
+        assert b.vel_max == law.v_max and b.x_final == segment.x_final
+        c = _tables(robot, segment, np.linspace(0.0, segment.x_final, 201))
+        d1, _, _, A, B, G, F, Ap, Bp, _, Gp = (c[:, k] for k in range(11))
+        for v in (0.0, 0.5 * b.vel_max, b.vel_max):
+            for a in (-b.acc_max, b.acc_max):
+                acc = np.abs(d1 * a) / robot.acceleration_limit
+                tau = np.abs(A * a + B * v * v + G + F * v) / robot.torque_limit
+                assert acc.max() <= 1.0 - m.acceleration + 1e-12
+                assert tau.max() <= (1.0 - m.torque) * (1.0 + 1e-3)
+                for j in (-b.jerk_max, b.jerk_max):
+                    rate = A * j + (Ap * v + 2 * B * v + F) * a + Bp * v**3 + Gp * v
+                    assert np.abs(d1 * j).max() <= robot.jerk_limit.min()
+                    usage = np.abs(rate) / robot.torque_rate_limit
+                    assert usage.max() <= (1.0 - m.torque_rate) * (1.0 + 1e-3)
+
+
+def approach_span(rec):
+    """First and last period of the approach, from the status."""
+    from trajscale import ScalerStatus
+
+    hits = np.flatnonzero(rec.status & ScalerStatus.APPROACH)
+    assert hits.size, "no approach"
+    assert np.all(np.diff(hits) == 1)  # one approach, then the path
+    return int(hits[0]), int(hits[-1])
+
+
+def check_third_order_approach(rec, scaler, robot, q_from, q_to):
+    """The approach is jerk-limited within its bounds and ends at rest at q_to."""
+    from trajscale.legs import approach_jerk_limits, approach_plan
+
+    first, last = approach_span(rec)
+    cmds = rec.commands[first : last + 1]
+    segment, law = approach_plan(scaler._plan, q_from, q_to)
+    margins = scaler.jerk_limits.limits.margins
+    b = approach_jerk_limits(scaler._plan, segment, law.v_max, margins=margins)
+    jerks = np.array([c.x_dddot for c in cmds])
+    assert np.abs(jerks).max() > 0.5 * b.jerk_max  # the third order ran it
+    assert np.abs(jerks).max() <= b.jerk_max * (1 + 1e-9)
+    np.testing.assert_allclose(cmds[0].q_d, q_from, atol=1e-12)
+    np.testing.assert_allclose(cmds[-1].q_d, q_to, atol=1e-12)
+    assert cmds[-1].x_dot == 0.0 and cmds[-1].x_ddot == 0.0
+    nxt = rec.commands[last + 1]  # the path's first command: at rest, there
+    np.testing.assert_allclose(nxt.q_d, q_to, atol=1e-12)
+    return first, last
+
+
+def test_a_start_off_the_path_is_approached_in_third_order(franka):
+    # Off the start by 0.05 rad on two joints: refused and held, then the
+    # approach and the path, every higher-order limit held by differences:
+    # the joint ones from the hold on (the first reading's command, before
+    # the start is decided, is the path start's), the torque rate from the
+    # resume on (the hold's feedback first undoes that command's kick).
+    import faultsim as fs
+
+    from trajscale import ScalerStatus
+
+    q_start = franka.path.evaluate(0.0)[0]
+    q0 = q_start + np.array([0, 0.05, 0, 0.05, 0, 0, 0])
+    scaler = fs.make(franka, start_tolerance=0.01)
+    plant = fs.plant_for(franka, q0=q0)
+    held = fs.run(scaler, plant, 100)
+    assert held.status[-1] & ScalerStatus.OFF_PATH
+    rec = fs.run(scaler, plant, 1250, resume_at=(100,), start=100)
+    q_hold = held.commands[-1].q_d
+    first, _ = check_third_order_approach(rec, scaler, franka.robot, q_hold, q_start)
+    assert first == 0
+    usage = command_usage(
+        held.commands[1:] + rec.commands,
+        np.vstack([held.tau_cmd[1:], rec.tau_cmd]),
+        franka.robot,
+    )
+    resumed = command_usage(
+        held.commands[-1:] + rec.commands,
+        np.vstack([held.tau_cmd[-1:], rec.tau_cmd]),
+        franka.robot,
+    )
+    usage["torque_rate"] = resumed["torque_rate"]
+    assert max(usage.values()) <= 1.0, usage
+    assert rec.status[-1] & ScalerStatus.FINISHED
+    assert fs.at_rest(plant, franka.robot, tol=1e-2)
+
+
+def test_a_resume_after_a_torque_off_approaches_in_third_order(franka):
+    # Every reading lost mid-path: torque off, the brakes stop the arm off
+    # its path; resume() approaches it and runs to the end, every limit held
+    # by differences from the first command after the brakes.
+    import faultsim as fs
+
+    from trajscale import ScalerStatus
+
+    class AllLost(fs.Fault):
+        active = True
+
+        def readings(self, k, q, q_dot):
+            if self.active and k >= 250:
+                return q * np.nan, q_dot * np.nan
+            return q, q_dot
+
+    fault = AllLost()
+    scaler = fs.make(franka)
+    plant = fs.plant_for(franka)
+    rec = fs.run(scaler, plant, 400, fault)
+    assert rec.status[-1] & ScalerStatus.TORQUE_OFF
+    q_braked = plant.q.copy()
+    fault.active = False
+    rec = fs.run(scaler, plant, 950, fault, resume_at=(400,), start=400)
+    first, last = approach_span(rec)
+    q_to = franka.path.evaluate(rec.commands[last + 1].x)[0]  # where it resumes
+    check_third_order_approach(rec, scaler, franka.robot, q_braked, q_to)
+    usage = command_usage(rec.commands[first:], rec.tau_cmd[first:], franka.robot)
+    assert max(usage.values()) <= 1.0, usage
+    assert rec.status[-1] & ScalerStatus.FINISHED
+    assert fs.at_rest(plant, franka.robot, tol=1e-2)
