@@ -356,7 +356,7 @@ def approach_jerk_limits(
 
     Returns:
         The bounds (ending at rest at the segment's end); ``None`` if the
-        torque or torque-rate limits leave no acceleration or no finite jerk.
+        limits leave no (finite) acceleration or jerk.
     """
     m = margins or LimitMargins()
     c = _tables(robot, segment, np.linspace(0.0, segment.x_final, samples))
@@ -376,7 +376,7 @@ def approach_jerk_limits(
     for s in (0.0, v, vertex):
         lo, hi = _interval(A, G + B * s * s + F * s, tau)
         a = min(a, float(np.min(hi)), float(-np.max(lo)))
-    if not a > 0.0:
+    if not (a > 0.0 and math.isfinite(a)):
         return None
     drift = (np.abs(Ap) * v + 2.0 * np.abs(B) * v + np.abs(F)) * a
     drift += np.abs(Bp) * v**3 + np.abs(Gp) * v
