@@ -309,8 +309,9 @@ class _Target(TimeLaw):
     """The reference at ``x_final`` from the start [path units].
 
     The third-order approach's: its filter goes there as fast as its bounds
-    let it (time-optimal, jerk-limited), which a reference with steps in its
-    acceleration would not let it do cleanly.
+    let it (time-optimal, jerk-limited). Tracking a trapezoid instead, whose
+    acceleration steps, it left its viable set near the end (measured on the
+    Panda: a jerk up to 3 times its bound).
     """
 
     duration = 0.0

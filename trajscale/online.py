@@ -145,7 +145,9 @@ class OnlineScaler:
             :class:`~trajscale.jerkfilter.JerkFilter` then scales the
             time-law on the nominal dynamics, with the acceleration, jerk and
             torque-rate limits and a look-ahead of its own (the guard is not
-            used), and stops exactly at the path end.
+            used), and stops exactly at the path end; the approaches onto
+            the path are jerk-limited too
+            (:func:`~trajscale.legs.approach_jerk_limits`).
         inertia_weighted: Feedback in computed-torque form, ``H(q_d) (Kp e +
             Kv edot)`` with ``Kp`` [1/s^2] and ``Kv`` [1/s] (as
             :func:`~trajscale.control.bandwidth_gains` gives them): every
