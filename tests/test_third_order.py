@@ -172,6 +172,27 @@ def test_xy_path_with_jerk_any_reference_speed(xy_jerk, factor):
         assert (len(rows) - 1) * 1e-3 <= 1.10 * t_star
 
 
+@pytest.mark.parametrize("speed", [0.2, 0.5])
+def test_a_reference_that_reaches_the_end_at_speed_is_stopped_in_time(
+    xy_jerk, speed
+):
+    """A time-law slow enough to be tracked exactly that arrives at the path's
+    end at speed (as the paper's own does, at pi/6 rad/s) and is then held:
+    the filter must brake before the reference does, within every limit, and
+    stop exactly at the end, never past it."""
+    limits = PathJerkLimits.cached(xy_jerk, ELLIPSE, grid=800)
+    rows, status = run_filter(xy_jerk, ELLIPSE, limits, speed, n_max=40000)
+    x_f = ELLIPSE.x_final
+    assert rows[-1, 0] == x_f and rows[-1, 1] == 0.0 and rows[-1, 2] == 0.0
+    assert np.all(rows[:, 0] <= x_f)
+    assert not status & JerkStatus.INFEASIBLE, JerkStatus(status)
+    usage = commanded_usage(xy_jerk, ELLIPSE, rows)
+    assert max(usage.values()) <= 1.0 + 1e-9, usage
+    # Tracked exactly until the braking that the end asks for.
+    t_ref_end = x_f / speed
+    assert (len(rows) - 1) * 1e-3 >= t_ref_end
+
+
 def test_panda_franka_closed_loop_is_a_motion_a_real_panda_accepts(franka):
     res = scale_trajectory(configs_dir() / "panda_franka.yaml")
     m = res.metrics

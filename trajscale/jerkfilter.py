@@ -287,16 +287,20 @@ class JerkFilter:
             nominal = self._nominal_velocity(0.0, 0.0, *bounds)
         elif in_zone:
             c = zone[1]
-            nominal = self._nominal(
-                r,
-                r_dot,
-                r_ddot,
-                v_max,
+            inner = (
                 max(a_lo, c.acc_min),
                 min(a_hi, c.acc_max),
                 max(pj_lo, c.jerk_min),
                 min(pj_hi, c.jerk_max),
-            ) or self._nominal(r, r_dot, r_ddot, v_max, *bounds)
+            )
+            nominal = self._nominal(r, r_dot, r_ddot, v_max, *inner) or self._nominal(
+                r, r_dot, r_ddot, v_max, *bounds
+            )
+            if r < x_end and not _stops_in(nominal, c):
+                # Tracking a reference that is still moving would overrun
+                # the end (a time-law that reaches it at speed): the stop at
+                # the end within the zone's bounds instead, time-optimal.
+                nominal = self._nominal(x_end, 0.0, 0.0, v_max, *inner) or nominal
         elif outrun:
             nominal = self._nominal_velocity(r_dot, r_ddot, *bounds)
         else:
@@ -533,6 +537,18 @@ class JerkFilter:
             r_dot + T * r_ddot + yd,
             r_ddot + ydd,
         )
+
+
+def _stops_in(state, zone: ConstantJerkLimits) -> bool:
+    """Whether a next state ``(x, v, a)`` can still stop within ``zone``."""
+    if state is None:
+        return True  # nothing to check: the shield takes over
+    x1, v1, a1 = state
+    if v1 > zone.viable_velocity(x1) * (1.0 + 1e-6):
+        return False
+    lo, hi = zone.viable(x1, v1)
+    tol = 1e-9 * (abs(zone.acc_min) + abs(zone.acc_max))
+    return lo - tol <= a1 <= hi + tol
 
 
 class ConstantJerkLimits:
