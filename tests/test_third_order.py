@@ -173,9 +173,7 @@ def test_xy_path_with_jerk_any_reference_speed(xy_jerk, factor):
 
 
 @pytest.mark.parametrize("speed", [0.2, 0.5])
-def test_a_reference_that_reaches_the_end_at_speed_is_stopped_in_time(
-    xy_jerk, speed
-):
+def test_a_reference_that_reaches_the_end_at_speed_is_stopped_in_time(xy_jerk, speed):
     """A time-law slow enough to be tracked exactly that arrives at the path's
     end at speed (as the paper's own does, at pi/6 rad/s) and is then held:
     the filter must brake before the reference does, within every limit, and
