@@ -352,11 +352,11 @@ def check_third_order_approach(rec, scaler, robot, q_from, q_to):
 
 
 def test_a_start_off_the_path_is_approached_in_third_order(franka):
-    # Off the start by 0.05 rad on two joints: refused and held, then the
-    # approach and the path, every higher-order limit held by differences:
-    # the joint ones from the hold on (the first reading's command, before
-    # the start is decided, is the path start's), the torque rate from the
-    # resume on (the hold's feedback first undoes that command's kick).
+    # Off the start by 0.05 rad on two joints: the first readings held
+    # where the arm is while the start check decides, refused and held, then
+    # the approach and the path: every higher-order limit held by
+    # differences from the first command on (the torque's from the arm at
+    # rest under its gravity torque, the first command's own).
     import faultsim as fs
 
     from trajscale import ScalerStatus
@@ -372,17 +372,12 @@ def test_a_start_off_the_path_is_approached_in_third_order(franka):
     first, _ = check_third_order_approach(rec, scaler, franka.robot, q_hold, q_start)
     assert first == 0
     usage = command_usage(
-        held.commands[1:] + rec.commands,
-        np.vstack([held.tau_cmd[1:], rec.tau_cmd]),
+        held.commands + rec.commands,
+        np.vstack([held.tau_cmd, rec.tau_cmd]),
         franka.robot,
     )
-    resumed = command_usage(
-        held.commands[-1:] + rec.commands,
-        np.vstack([held.tau_cmd[-1:], rec.tau_cmd]),
-        franka.robot,
-    )
-    usage["torque_rate"] = resumed["torque_rate"]
     assert max(usage.values()) <= 1.0, usage
+    np.testing.assert_allclose(held.commands[0].q_d, q0, atol=1e-12)  # held there
     assert rec.status[-1] & ScalerStatus.FINISHED
     assert fs.at_rest(plant, franka.robot, tol=1e-2)
 

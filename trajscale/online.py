@@ -267,6 +267,8 @@ class OnlineScaler:
         self._start_sum = np.zeros(n)  # the first readings less Gamma(0)
         self._start_sq = np.zeros(n)
         self._start_count = 0
+        self._start_unsure = False  # this reading is off the start, undecided
+        self._pause_data = robot.new_data()
         self._rejoin = False  # resume() asked to rejoin the path
         self._refused_start = False  # ... and from its start
         self._from_hold = False  # ... and from a hold
@@ -377,6 +379,12 @@ class OnlineScaler:
             cmd = self._torque_off(flags)
         elif self._mode == _HOLD:
             cmd = self._hold(q, q_dot, flags)
+        elif (
+            self._start_unsure
+            and self._mode == _TRACK
+            and self._start_count < self.fault_limit
+        ):
+            cmd = self._pause(q, q_dot, flags)
         else:
             cmd = self._follow(q, q_dot, flags)
         self.k += 1
@@ -457,8 +465,10 @@ class OnlineScaler:
         n = self._start_count = self._start_count + 1
         mean = self._start_sum / n
         tol = self.start_tolerance
+        self._start_unsure = False
         if n < self.fault_limit:
             if n < 2:
+                self._start_unsure = bool(np.any(np.abs(dev) > tol))
                 return False
             var = np.maximum(self._start_sq / n - mean * mean, 0.0) * n / (n - 1)
             half = 3.0 * np.sqrt(var / n)
@@ -466,6 +476,7 @@ class OnlineScaler:
                 self._start_count = self.fault_limit  # on the path: done
                 return False
             if not np.any(np.abs(mean) - half > tol):
+                self._start_unsure = bool(np.any(np.abs(dev) > tol))
                 return False  # not clear yet
         elif not np.any(np.abs(mean) > tol):
             return False
@@ -581,17 +592,35 @@ class OnlineScaler:
 
     def _hold(self, q, q_dot, flags: int) -> Command:
         """Zero-velocity hold at ``_q_hold``, with feedback and gravity."""
-        q_hold, n = self._q_hold, self.robot.n
+        return self._hold_at(self._q_hold, self._g_hold, self._h_hold, q, q_dot, flags)
+
+    def _pause(self, q, q_dot, flags: int) -> Command:
+        """At rest where the arm is, while the start check decides.
+
+        A first reading off the path's start is not yet a verdict (one noisy
+        reading can be): the filter waits, and the command holds the arm
+        where it is rather than pull it at the start (a torque step the
+        third order's torque-rate limit would not allow).
+        """
+        robot, zero = self.robot, np.zeros(self.robot.n)
+        data = self._pause_data
+        q_hold = np.clip(q, robot.position_lower, robot.position_upper)
+        g = pin.rnea(robot.model, data, q_hold, zero, zero)
+        h = pin.crba(robot.model, data, q_hold)
+        return self._hold_at(q_hold, g, h, q, q_dot, flags)
+
+    def _hold_at(self, q_hold, g_hold, h_hold, q, q_dot, flags: int) -> Command:
+        n = self.robot.n
         kbe = self.estimator
         if kbe.weighted is None:
-            tau_cmd = self._g_hold + kbe.kp * (q_hold - q) - kbe.kv * q_dot
+            tau_cmd = g_hold + kbe.kp * (q_hold - q) - kbe.kv * q_dot
         else:
-            tau_cmd = self._g_hold + kbe.feedback(self._h_hold, q_hold - q, -q_dot)
+            tau_cmd = g_hold + kbe.feedback(h_hold, q_hold - q, -q_dot)
         tau = np.minimum(np.maximum(tau_cmd, self._tau_min), self._tau_max)
         if np.any(np.abs(tau_cmd) > self._tau_max):
             flags |= _F.TORQUE_SATURATED
         zero = np.zeros(n)
-        return self._command(q_hold, tau_cmd, tau, self._g_hold, zero, flags)
+        return self._command(q_hold, tau_cmd, tau, g_hold, zero, flags)
 
     def _torque_off(self, flags: int) -> Command:
         """Zero torque; ``q_d`` the last trusted posture within the limits."""
