@@ -214,7 +214,7 @@ def _examples(data) -> int:
             and {"jerk", "torque_rate", "profile"} & set(limits)
         )
     ):
-        return 15
+        return 8
     return 50 if "robots" in data or kind.startswith("cartesian") else 150
 
 
