@@ -140,6 +140,7 @@ class PathLimits:
         self.dx = self.x_final / grid
         self._inv_dx = 1.0 / self.dx
         self._last = grid
+        self._last_local: tuple[float, LocalBounds] | None = None
         # The filter's bounds keep half of each margin; the look-ahead plans
         # within the whole margin (and the jerk reserve).
         m = margins
@@ -241,8 +242,17 @@ class PathLimits:
         return lo, hi
 
     def local(self, x: float) -> LocalBounds:
-        """The filter's bounds at ``x``, cheap to evaluate at several states."""
-        return LocalBounds(self, x)
+        """The filter's bounds at ``x``, cheap to evaluate at several states.
+
+        The last one is kept: a period's bounds at its next position are
+        the next period's at its own.
+        """
+        last = self._last_local
+        if last is not None and last[0] == x:
+            return last[1]
+        here = LocalBounds(self, x)
+        self._last_local = (x, here)
+        return here
 
     def node(self, i: int) -> _Node:
         """The bounds at grid point ``i``, in a form cheap to evaluate often."""
