@@ -29,6 +29,7 @@ prints the load before and after).
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import statistics
 import sys
@@ -57,15 +58,25 @@ def spread(values, scale=1.0, fmt="{:.3g}") -> str:
 # ----------------------------------------------------------------- update
 
 
-def replay_case(name: str, periods: int):
-    """A scaler factory and the measured readings of a closed-loop run."""
+def replay_case(name: str, periods: int, second_order: bool = False):
+    """A scaler factory and the measured readings of a closed-loop run.
+
+    ``second_order``: the scaler on the same robot with its jerk and torque
+    rate limits dropped (the acceleration limits kept), on the readings of
+    the config's own run.
+    """
     cfg = load_config(configs_dir() / name)
     sc = cfg.build()
     kp, kv = cfg.gains(sc.robot.n)
+    model = sc.robot
+    if second_order:
+        model = copy.copy(sc.robot)
+        model.jerk_limit = np.full(model.n, np.inf)
+        model.torque_rate_limit = np.full(model.n, np.inf)
 
     def make():
         return OnlineScaler(
-            sc.robot,
+            model,
             sc.path,
             sc.time_law,
             kp,
@@ -201,6 +212,24 @@ def main() -> None:
                 spread(ratio, fmt="{:.1f}") + " x",
             )
         )
+
+    # The third order against the second on the same robot, path, gains and
+    # readings (panda_franka without its jerk and torque-rate limits).
+    _, make3, readings = replay_case("panda_franka.yaml", 1000)
+    _, make2, _ = replay_case("panda_franka.yaml", 1000, second_order=True)
+    third, second = [], []
+    for _ in range(reps):
+        third.append(time_update(make3, readings))
+        second.append(time_update(make2, readings))
+    rows.append(
+        (
+            "OnlineScaler.update, panda_franka, 3rd [us]",
+            spread(third, 1e6),
+            f"the same, 2nd order {spread(second, 1e6)} us",
+            spread([x / y for x, y in zip(third, second, strict=True)], fmt="{:.2f}")
+            + " x",
+        )
+    )
 
     r, rd, b = filter_inputs()
     c, p, rk, rkp = [], [], [], []
