@@ -250,3 +250,20 @@ def test_an_end_the_torques_cannot_hold_at_rest_is_refused():
     held = [x for x in xs if np.all(np.abs(gravity(x)) < robot.torque_limit)]
     shorter = Spline(path.sample(np.linspace(0.0, held[-1], 8))[0], x_final=1.0)
     VelocityGuard(robot, shorter)
+
+
+def test_a_start_the_torques_cannot_leave_from_rest_is_refused():
+    """Held out horizontally by a shoulder too weak to carry it, the pendulum
+    cannot leave that posture from rest within its limits: the controllable
+    set at the start excludes rest (its slowest start is about 4 rad/s).
+    Run, every one of its 4000 periods was infeasible and it never arrived;
+    the guard now refuses it up front. With the catalogue's motors the same
+    path starts from rest."""
+    path = Segment([math.pi / 2, 0.0], [0.2, 0.0])
+    weak = load_robot("double_pendulum", limits={"torque_limit": [0.6, 0.5]})
+    with pytest.raises(InfeasibleError, match="cannot start from rest") as e:
+        VelocityGuard(weak, path, grid=200)
+    assert e.value.key == "path"
+    strong = load_robot("double_pendulum", limits={"torque_limit": [1.2, 0.5]})
+    guard = VelocityGuard(strong, path, grid=200)
+    assert guard.s_min[0] == 0.0 < guard.s_max[0]

@@ -143,6 +143,16 @@ class VelocityGuard:
                 hint="check the path against gravity and the torque limits, or "
                 "lower filter.guard.margin",
             )
+        if self.s_min[0] > 1e-9 * max(1.0, float(self.s_max[0])):
+            raise InfeasibleError(
+                "the path cannot start from rest within the torque limits: at "
+                f"x = 0 it needs a path velocity of at least "
+                f"{math.sqrt(self.s_min[0]):.4g} (of at most "
+                f"{math.sqrt(self.s_max[0]):.4g}) [path units/s]",
+                key="path",
+                hint="start the path at a posture the torque limits can hold at "
+                "rest, or raise robot.limits.torque_limit",
+            )
         if end_velocity == 0.0:
             _check_end_at_rest(robot, g_end)
         self._s = self.s_max.tolist()
