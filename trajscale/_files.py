@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import stat
 
-__all__ = ["InputFileError", "check_regular", "read_capped"]
+__all__ = ["InputFileError", "check_regular", "read_capped", "write_text"]
 
 
 class InputFileError(Exception):
@@ -113,3 +113,20 @@ def read_capped(path: str | os.PathLike, limit: int) -> bytes:
         raise InputFileError(f"cannot read it: {exc.strerror}") from None
     finally:
         os.close(fd)
+
+
+def write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path``, creating its folder.
+
+    Raises:
+        TrajscaleError: The folder or the file cannot be written.
+    """
+    from .exceptions import TrajscaleError
+
+    try:
+        folder = os.path.dirname(os.path.abspath(path))
+        os.makedirs(folder, exist_ok=True)
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    except OSError as exc:
+        raise TrajscaleError(f"cannot write '{path}': {exc.strerror}") from None

@@ -27,7 +27,7 @@ from typing import Any
 
 import yaml
 
-__all__ = ["YamlLoadError", "line_of", "load_yaml", "read_yaml_file"]
+__all__ = ["YamlLoadError", "kind_of", "line_of", "load_yaml", "read_yaml_file"]
 
 #: Deepest nesting of mappings and lists in a config.
 MAX_DEPTH = 32
@@ -241,3 +241,12 @@ def read_yaml_file(
         raise ConfigError(
             f"not valid YAML: {exc.message}", source=path, line=exc.line
         ) from None
+
+
+def kind_of(value) -> str:
+    """What a loaded value is, for a message: ``"a list"``, ``"int (3)"``."""
+    if value is None:
+        return "nothing"
+    return {dict: "a mapping", list: "a list", str: "a string"}.get(
+        type(value), type(value).__name__
+    ) + ("" if isinstance(value, (dict, list)) else f" ({value!r})")

@@ -429,13 +429,9 @@ def _jsonable(m: dict) -> dict:
 
 
 def _write(path: str, text: str) -> None:
-    try:
-        folder = os.path.dirname(os.path.abspath(path))
-        os.makedirs(folder, exist_ok=True)
-        with open(path, "w", encoding="utf-8") as fh:
-            fh.write(text)
-    except OSError as exc:
-        raise TrajscaleError(f"cannot write '{path}': {exc.strerror}") from None
+    from ._files import write_text
+
+    write_text(path, text)
 
 
 def _write_series(folder: str, result) -> list[str]:

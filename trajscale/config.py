@@ -42,6 +42,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from ._numbers import parse_number
+from ._yaml import kind_of as _kind
 from ._yaml import line_of, read_yaml_file
 from .exceptions import ConfigError
 from .plant import (
@@ -90,14 +91,6 @@ def _show(value, width: int = 60) -> str:
     """``repr(value)``, cut to ``width`` characters (a 400-digit integer)."""
     text = repr(value)
     return text if len(text) <= width else text[: width - 3] + "..."
-
-
-def _kind(value) -> str:
-    if value is None:
-        return "nothing"
-    return {dict: "a mapping", list: "a list", str: "a string"}.get(
-        type(value), type(value).__name__
-    ) + ("" if isinstance(value, (dict, list)) else f" ({value!r})")
 
 
 def _number(value, sub="", *, positive=False, nonnegative=False, finite=True, below=0):

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._files import InputFileError, read_capped
+from ._files import InputFileError, read_capped, write_text
 from .exceptions import PathError, TrajscaleError
 
 __all__ = [
@@ -207,13 +207,7 @@ def write_trajectory(result, path, period: float | None = None) -> JointTrajecto
         ):
             writer.writerow([repr(ns / 1e9)] + [repr(v) for v in row])
         text = out.getvalue()
-    try:
-        folder = os.path.dirname(os.path.abspath(path))
-        os.makedirs(folder, exist_ok=True)
-        with open(path, "w", encoding="utf-8") as fh:
-            fh.write(text)
-    except OSError as exc:
-        raise TrajscaleError(f"cannot write '{path}': {exc.strerror}") from None
+    write_text(path, text)
     return traj
 
 

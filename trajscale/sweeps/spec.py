@@ -72,6 +72,7 @@ from typing import Any
 import numpy as np
 
 from .._numbers import parse_number
+from .._yaml import kind_of as _kind
 from .._yaml import line_of, read_yaml_file
 from ..exceptions import ConfigError, TrajscaleError
 
@@ -1100,11 +1101,3 @@ def _labels(values: list) -> list:
         v if isinstance(v, str) else json.dumps(v, sort_keys=True, default=str)
         for v in values
     ]
-
-
-def _kind(value) -> str:
-    if value is None:
-        return "nothing"
-    return {dict: "a mapping", list: "a list", str: "a string"}.get(
-        type(value), type(value).__name__
-    ) + ("" if isinstance(value, (dict, list)) else f" ({value!r})")
