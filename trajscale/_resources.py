@@ -26,3 +26,15 @@ def robots_dir() -> Path:
 def configs_dir() -> Path:
     """The folder of ready-made YAML configs."""
     return _data_dir("configs")
+
+
+def bundled(name: str, folder: Path) -> str | None:
+    """The YAML file ``folder/name.yaml`` for a bare name (``.yaml`` optional).
+
+    ``None`` for a name with a folder in it, or none shipped by that name.
+    """
+    stem = name[: -len(".yaml")] if name.endswith(".yaml") else name
+    path = folder / f"{stem}.yaml"
+    if Path(stem).name == stem and path.is_file():
+        return str(path)
+    return None

@@ -270,14 +270,13 @@ def _sweep(args) -> int:
 
 def _config_path(name: str) -> str:
     """A config file: ``name`` itself, else the bundled config of that name."""
-    from ._resources import configs_dir
+    from ._resources import bundled, configs_dir
 
     if os.path.exists(name):
         return name
-    stem = name[: -len(".yaml")] if name.endswith(".yaml") else name
-    bundled = configs_dir() / f"{stem}.yaml"
-    if os.path.basename(stem) == stem and bundled.is_file():
-        return str(bundled)
+    found = bundled(name, configs_dir())
+    if found is not None:
+        return found
     from .exceptions import ConfigError
 
     raise ConfigError(

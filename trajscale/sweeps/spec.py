@@ -545,14 +545,13 @@ def load_sweep(spec: Any) -> Sweep:
 
 def sweep_path(name: str) -> str:
     """A sweep file: ``name`` itself, else the bundled sweep of that name."""
-    from .._resources import configs_dir
+    from .._resources import bundled, configs_dir
 
     if os.path.exists(name):
         return name
-    stem = name[: -len(".yaml")] if name.endswith(".yaml") else name
-    bundled = configs_dir() / "sweeps" / f"{stem}.yaml"
-    if os.path.basename(stem) == stem and bundled.is_file():
-        return str(bundled)
+    found = bundled(name, configs_dir() / "sweeps")
+    if found is not None:
+        return found
     known = sorted(p.stem for p in (configs_dir() / "sweeps").glob("*.yaml"))
     raise ConfigError(
         f"sweep file '{name}' not found",
@@ -762,15 +761,14 @@ class _Loader:
         return os.path.abspath(path), data, lines
 
     def base_path(self, name: str) -> str:
-        from .._resources import configs_dir
+        from .._resources import bundled, configs_dir
 
         candidate = os.path.join(self.folder, os.path.expanduser(name))
         if os.path.exists(candidate):
             return candidate
-        stem = name[: -len(".yaml")] if name.endswith(".yaml") else name
-        bundled = configs_dir() / f"{stem}.yaml"
-        if os.path.basename(stem) == stem and bundled.is_file():
-            return str(bundled)
+        found = bundled(name, configs_dir())
+        if found is not None:
+            return found
         raise self.error(
             "base",
             f"config '{name}' not found (looked for {candidate} and a bundled config)",
