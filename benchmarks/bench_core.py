@@ -58,34 +58,36 @@ def spread(values, scale=1.0, fmt="{:.3g}") -> str:
 # ----------------------------------------------------------------- update
 
 
-def replay_case(name: str, periods: int, second_order: bool = False):
-    """A scaler factory and the measured readings of a closed-loop run.
+def replay_case(name: str, periods: int):
+    """Scaler factories and the measured readings of a closed-loop run.
 
-    ``second_order``: the scaler on the same robot with its jerk and torque
-    rate limits dropped (the acceleration limits kept), on the readings of
-    the config's own run.
+    Returns the robot, the config's scaler factory, the readings of its run,
+    and the factory of the same scaler on the robot with its jerk and torque
+    rate limits dropped (the second order, acceleration limits kept).
     """
     cfg = load_config(configs_dir() / name)
     sc = cfg.build()
     kp, kv = cfg.gains(sc.robot.n)
-    model = sc.robot
-    if second_order:
-        model = copy.copy(sc.robot)
-        model.jerk_limit = np.full(model.n, np.inf)
-        model.torque_rate_limit = np.full(model.n, np.inf)
+    second = copy.copy(sc.robot)
+    second.jerk_limit = np.full(second.n, np.inf)
+    second.torque_rate_limit = np.full(second.n, np.inf)
 
-    def make():
-        return OnlineScaler(
-            model,
-            sc.path,
-            sc.time_law,
-            kp,
-            kv,
-            cfg.controller.period,
-            guard=cfg.filter.guard_option,
-            third_order=dict(cfg.filter.third_order),
-        )
+    def factory(model):
+        def make():
+            return OnlineScaler(
+                model,
+                sc.path,
+                sc.time_law,
+                kp,
+                kv,
+                cfg.controller.period,
+                guard=cfg.filter.guard_option,
+                third_order=dict(cfg.filter.third_order),
+            )
 
+        return make
+
+    make = factory(sc.robot)
     scaler = make()
     plant = Plant(sc.robot, sc.path.evaluate(0.0)[0], noise=cfg.simulation.noise)
     readings = []
@@ -94,7 +96,7 @@ def replay_case(name: str, periods: int, second_order: bool = False):
         readings.append((q, v))
         cmd = scaler.update(q, v)
         plant.advance(cmd.tau, cfg.controller.period, brake=False)
-    return sc.robot, make, readings
+    return sc.robot, make, readings, factory(second)
 
 
 def time_update(make, readings) -> float:
@@ -198,7 +200,7 @@ def main() -> None:
         ("update, Panda, guard", "panda_spline.yaml", 2000),
         ("update, Panda, third order", "panda_franka.yaml", 1000),
     ):
-        robot, make, readings = replay_case(name, periods)
+        robot, make, readings, make_second = replay_case(name, periods)
         up, base = [], []
         for _ in range(reps):
             up.append(time_update(make, readings))
@@ -214,13 +216,12 @@ def main() -> None:
         )
 
     # The third order against the second on the same robot, path, gains and
-    # readings (panda_franka without its jerk and torque-rate limits).
-    _, make3, readings = replay_case("panda_franka.yaml", 1000)
-    _, make2, _ = replay_case("panda_franka.yaml", 1000, second_order=True)
+    # readings (panda_franka, the last case, without its jerk and torque-rate
+    # limits).
     third, second = [], []
     for _ in range(reps):
-        third.append(time_update(make3, readings))
-        second.append(time_update(make2, readings))
+        third.append(time_update(make, readings))
+        second.append(time_update(make_second, readings))
     rows.append(
         (
             "OnlineScaler.update, panda_franka, 3rd [us]",
