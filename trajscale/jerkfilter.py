@@ -384,12 +384,7 @@ class JerkFilter:
         tol = 1e-9 * (abs(a_lo) + abs(a_hi)) + 1e-12
         if not a_lo - tol <= a1 <= a_hi + tol:
             return False
-        if not soft:
-            return True
-        if v1 > limits.viable_velocity(x1) * (1.0 + 1e-6):
-            return False
-        lo, hi = limits.viable(x1, v1)
-        return lo - tol <= a1 <= hi + tol
+        return not soft or _viable(limits, x1, v1, a1, tol)
 
     def _shield(
         self, j_nom, j_lo, j_hi, there, limits, buffer, soft
@@ -539,16 +534,24 @@ class JerkFilter:
         )
 
 
+def _viable(limits, x1: float, v1: float, a1: float, tol: float) -> bool:
+    """Whether ``(x1, v1, a1)`` is in the viable set of ``limits``.
+
+    ``tol`` [path units/s^2] on the acceleration; the velocity's relative
+    tolerance is 1e-6.
+    """
+    if v1 > limits.viable_velocity(x1) * (1.0 + 1e-6):
+        return False
+    lo, hi = limits.viable(x1, v1)
+    return lo - tol <= a1 <= hi + tol
+
+
 def _stops_in(state, zone: ConstantJerkLimits) -> bool:
     """Whether a next state ``(x, v, a)`` can still stop within ``zone``."""
     if state is None:
         return True  # nothing to check: the shield takes over
-    x1, v1, a1 = state
-    if v1 > zone.viable_velocity(x1) * (1.0 + 1e-6):
-        return False
-    lo, hi = zone.viable(x1, v1)
     tol = 1e-9 * (abs(zone.acc_min) + abs(zone.acc_max))
-    return lo - tol <= a1 <= hi + tol
+    return _viable(zone, *state, tol)
 
 
 class ConstantJerkLimits:
