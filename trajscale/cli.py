@@ -23,6 +23,7 @@ import time
 import traceback
 from collections.abc import Sequence
 
+from ._files import write_text
 from .exceptions import TrajscaleError, one_line
 
 __all__ = ["main"]
@@ -163,7 +164,7 @@ def _run(args) -> int:
     )
     print(_table(m, result.robot.units()), flush=True)
     if args.json:
-        _write(args.json, json.dumps(_jsonable(m), indent=2) + "\n")
+        write_text(args.json, json.dumps(_jsonable(m), indent=2) + "\n")
         _wrote(args.json, "metrics, JSON")
     if args.out:
         for written in _write_series(args.out, result):
@@ -351,7 +352,7 @@ def _schema(file: str | None) -> int:
     if file is None:
         sys.stdout.write(text)
     else:
-        _write(file, text)
+        write_text(file, text)
         _wrote(file, "JSON Schema of a config")
     return 0
 
@@ -425,12 +426,6 @@ def _jsonable(m: dict) -> dict:
         return v
 
     return {k: fix(v) for k, v in m.items()}
-
-
-def _write(path: str, text: str) -> None:
-    from ._files import write_text
-
-    write_text(path, text)
 
 
 def _write_series(folder: str, result) -> list[str]:
