@@ -19,6 +19,15 @@ from setuptools.command.build_py import build_py
 HERE = Path(__file__).resolve().parent
 
 
+def _numpy_include() -> list[str]:
+    """NumPy's C headers (a build requirement), for trajscale._period."""
+    try:
+        import numpy
+    except ImportError:  # the optional extension then fails to build, alone
+        return []
+    return [numpy.get_include()]
+
+
 class BuildExt(build_ext):
     """``-ffp-contract=off`` (and optimisation) for GCC and Clang."""
 
@@ -46,6 +55,15 @@ class BuildPy(build_py):
 setup(
     ext_modules=[
         Extension("trajscale._vsf", ["trajscale/_vsf.c"], optional=True),
+        Extension(
+            "trajscale._period",
+            sorted(
+                str(p.relative_to(HERE))
+                for p in (HERE / "trajscale" / "_period_c").glob("*.c")
+            ),
+            include_dirs=_numpy_include(),
+            optional=True,
+        ),
     ],
     cmdclass={"build_ext": BuildExt, "build_py": BuildPy},
 )

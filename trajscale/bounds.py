@@ -32,6 +32,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from ._compiled import period as _period
 from .filter import Bounds, _new_bounds
 from .guard import VelocityGuard
 from .path import Path
@@ -41,8 +42,12 @@ __all__ = ["BoundsEstimator"]
 
 _ZERO = 1e-12  # relative size below which b1_i or Gamma'_i counts as zero
 
+# With trajscale._period built, the period's arithmetic is compiled: the
+# estimator's terms (the arrays below) live in the kernel's slots.
+_Base = object if _period is None else _period.EstimatorCore
 
-class BoundsEstimator:
+
+class BoundsEstimator(_Base):
     """Per-period path bounds from the robot's dynamics (paper eqs. 9-15).
 
     Args:
@@ -61,7 +66,7 @@ class BoundsEstimator:
             Kv edot`` [N or N m].
 
     After :meth:`update`, these attributes hold the terms of the period
-    (arrays of shape ``(n,)``, overwritten at the next call):
+    (arrays of shape ``(n,)``, new ones at the next call):
 
     Attributes:
         q_path: ``Gamma(x)`` [joint units].
@@ -70,6 +75,7 @@ class BoundsEstimator:
         b1: ``H(Gamma) Gamma'`` [N or N m per path unit/s^2].
         b2: ``b2`` of (11) with the feedback terms [N or N m].
         b2_ff: ``b2`` without the feedback terms: the feed-forward part [N or N m].
+        v_path: ``Gamma'(x) xdot``, the desired joint velocity [joint units/s].
         torque_joint: Index of the joint that sets ``U+`` (-1 if none).
         velocity_joint: Index of the joint that sets ``xdot+`` (-1 if none,
             or if the guard set it).
@@ -90,7 +96,6 @@ class BoundsEstimator:
             raise ValueError("a guard needs the control period (period > 0 s)")
         self.robot = robot
         self.path = path
-        self.guard = guard
         self.period = period
         n = robot.n
         self._model = robot.model
@@ -118,8 +123,60 @@ class BoundsEstimator:
         self.b1 = np.zeros(n)
         self.b2 = np.zeros(n)
         self.b2_ff = np.zeros(n)
+        self.v_path = np.zeros(n)
         self.torque_joint = -1
         self.velocity_joint = -1
+        self._compiled = _period is not None
+        if self._compiled:
+            mask = weighted if self.weighted is not None else ()
+            self._setup(
+                self._model, self._data, pin.crba, pin.rnea, path.evaluate,
+                _new_bounds, self.kp, self.kv, self._damping, self._tau_max,
+                self._vel_max, [i for i, _ in self._acc],
+                np.array([a for _, a in self._acc], dtype=float),
+                0 if self.weighted is None else 1 if self.weighted is True else 2,
+                mask, self._tau_max,
+            )  # fmt: skip
+            # The compiled period, called as the reference's methods are.
+            self.update = self._update_c
+            self.terms = self._terms_c
+            self.command = self._command_c
+        self.guard = guard
+
+    def _use_reference(self) -> None:
+        """Run the pure-Python arithmetic from here on (parity tests)."""
+        if self._compiled:
+            del self.update, self.terms, self.command
+            self._compiled = False
+
+    @property
+    def guard(self) -> VelocityGuard | None:
+        """The look-ahead guard capping ``xdot+``, or ``None``."""
+        return self._guard
+
+    @guard.setter
+    def guard(self, guard: VelocityGuard | None) -> None:
+        if guard is not None and not self.period > 0.0:
+            raise ValueError("a guard needs the control period (period > 0 s)")
+        self._guard = guard
+        if self._compiled:
+            if guard is None:
+                self._set_guard(None)
+            else:
+                self._set_guard(
+                    np.asarray(guard._s, dtype=float), guard._inv_dx,
+                    guard.x_final, self.period,
+                )  # fmt: skip
+
+    def saturate_at(self, torque_limit) -> None:
+        """Saturate :meth:`command` at the actuator's ``torque_limit`` [N or N m].
+
+        By default :meth:`command` saturates at the torque limit the bounds
+        use (the plan's, which a margin may lower).
+        """
+        self._actuator = np.asarray(torque_limit, dtype=float)
+        if self._compiled:
+            self._set_actuator(self._actuator)
 
     def update(
         self, x: float, x_dot: float, q: np.ndarray, q_dot: np.ndarray
@@ -159,7 +216,7 @@ class BoundsEstimator:
         """
         g, dg, ddg = self.path.evaluate(x)
         self.q_path, self.dq_path, self.ddq_path = g, dg, ddg
-        v_path = dg * x_dot
+        self.v_path = v_path = dg * x_dot
         model, data = self._model, self._data
         h = pin.crba(model, data, g)
         b1 = h @ dg
@@ -170,6 +227,34 @@ class BoundsEstimator:
         else:
             b2 = b2_ff + self.feedback(h, g - q, v_path - q_dot)
         self.b1, self.b2_ff, self.b2 = b1, b2_ff, b2
+
+    def command(self, x_ddot: float):
+        """The period's torque from its terms, as the online object applies it.
+
+        Args:
+            x_ddot: Path acceleration over the period [path units/s^2].
+
+        Returns:
+            ``(tau_cmd, tau, saturated, correction, model_torque)``: the
+            computed torque ``b1 xddot + b2`` [N or N m], it saturated at the
+            actuator's limit (:meth:`saturate_at`), whether any joint was
+            beyond that limit, the feedback ``b2 - b2_ff`` and ``tau_cmd``
+            less it.
+
+        Raises:
+            FloatingPointError: A torque is not finite.
+        """
+        tau_cmd = self.b1 * x_ddot + self.b2
+        torques = tau_cmd.tolist()  # Python floats: cheaper than NumPy here
+        if not all(map(math.isfinite, torques)):
+            raise FloatingPointError("non-finite torque")
+        limit = getattr(self, "_actuator", self._tau_max)
+        tau = np.minimum(np.maximum(tau_cmd, -limit), limit)
+        saturated = any(
+            abs(a) > m for a, m in zip(torques, limit.tolist(), strict=True)
+        )
+        correction = self.b2 - self.b2_ff
+        return tau_cmd, tau, saturated, correction, tau_cmd - correction
 
     def feedback(self, h: np.ndarray, e: np.ndarray, e_dot: np.ndarray) -> np.ndarray:
         """The feedback torque [N or N m]: ``Kp e + Kv edot``, or weighted.

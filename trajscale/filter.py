@@ -82,11 +82,12 @@ from __future__ import annotations
 
 import enum
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from ._compiled import PURE_PYTHON_ENV, kernel  # noqa: F401 (PURE_PYTHON_ENV: re-exported)
 
 __all__ = [
     "IMPLEMENTATION",
@@ -128,18 +129,7 @@ _OUT_OF_DOMAIN = (
 )
 _MUST = _ACC_NO_BRAKE | _ACC_NO_ACCEL
 
-#: Environment variable that, set to anything but ``""`` or ``"0"`` before
-#: trajscale is imported, makes :class:`VSFilter` and
-#: :func:`filter_reference` use the pure-Python law even where the compiled
-#: one is built.
-PURE_PYTHON_ENV = "TRAJSCALE_PURE_PYTHON"
-
-_vsf = None
-if os.environ.get(PURE_PYTHON_ENV, "") in ("", "0"):
-    try:
-        from . import _vsf
-    except ImportError:  # not built (no compiler at install): pure Python
-        _vsf = None
+_vsf = kernel("_vsf")
 
 #: Which law :class:`VSFilter` and :func:`filter_reference` run: ``"C"``
 #: (the compiled kernel ``trajscale._vsf``, bit-for-bit the reference) or

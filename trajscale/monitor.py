@@ -42,6 +42,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from ._compiled import period as _period
 from .path import Path
 from .robot import Robot
 
@@ -49,8 +50,11 @@ __all__ = [
     "LimitMonitor",
     "MeasurementScreen",
     "MomentumObserver",
+    "NoiseReading",
     "NoiseScale",
     "PeriodClock",
+    "PyMeasurementScreen",
+    "PyTorqueResidual",
     "TorqueResidual",
 ]
 
@@ -93,8 +97,11 @@ class NoiseScale:
         ]
 
 
-class MeasurementScreen:
+class PyMeasurementScreen:
     """Per-period screening of the measured joint state (see the module doc).
+
+    The readable reference; :class:`MeasurementScreen` is the same screen
+    compiled where the install built ``trajscale._period``, bit for bit.
 
     Args:
         robot: The robot: its joint velocity and position limits.
@@ -431,6 +438,11 @@ class LimitMonitor:
                 saturates on noise drifts; see the README).
             q_dot: Joint velocities [m/s or rad/s].
         """
+        if _period is not None:  # compiled, the same test
+            return _period.limit_tripped(q, q_dot, self.low, self.high)
+        return self._tripped_py(q, q_dot)
+
+    def _tripped_py(self, q: np.ndarray, q_dot: np.ndarray) -> int:
         for i, (x, v, lo, hi) in enumerate(
             zip(q.tolist(), q_dot.tolist(), self._low, self._high, strict=True)
         ):
@@ -439,8 +451,11 @@ class LimitMonitor:
         return -1
 
 
-class TorqueResidual:
+class PyTorqueResidual:
     """The torque the model misses, low-passed, and whether it persists.
+
+    The readable reference; :class:`TorqueResidual` is the same compiled
+    where ``trajscale._period`` is built, bit for bit.
 
     Fed each period with the correction the loop applied on top of the
     model's feed-forward (the feedback ``Kp e + Kv edot`` plus any
@@ -474,11 +489,10 @@ class TorqueResidual:
         floor: float = 0.01,
     ) -> None:
         self._limit = np.asarray(torque_limit, dtype=float).tolist()
-        self._alpha = min(1.0, period / time_constant)
-        self._persist = max(1, round(3.0 * time_constant / period))
+        self._alpha, self._persist, self._noise_gain = _residual_constants(
+            period, time_constant
+        )
         self._above = 0  # periods in a row above the tolerance
-        # 5 sigma of the low-passed noise; sigma ~ mean|second diff| / 1.96.
-        self._noise_gain = 5.0 / 1.96 * math.sqrt(self._alpha / 2.0)
         self.tolerance = float(tolerance)
         self._floor_limit = [(floor * m, m) for m in self._limit]
         n = len(self._limit)
@@ -536,6 +550,83 @@ class TorqueResidual:
     def persists(self) -> bool:
         """Whether the residual has been above its tolerance long enough."""
         return self._above >= self._persist
+
+
+def _residual_constants(period: float, time_constant: float):
+    """The low-pass gain, the periods that make "persistent", the noise gain."""
+    alpha = min(1.0, period / time_constant)
+    persist = max(1, round(3.0 * time_constant / period))
+    # 5 sigma of the low-passed noise; sigma ~ mean|second diff| / 1.96.
+    return alpha, persist, 5.0 / 1.96 * math.sqrt(alpha / 2.0)
+
+
+class NoiseReading(tuple):
+    """A :class:`NoiseScale`'s ``mean`` (a list, per joint) and ``count``."""
+
+    __slots__ = ()
+
+    def __new__(cls, mean: list, count: int) -> NoiseReading:
+        return tuple.__new__(cls, (mean, count))
+
+    mean = property(lambda self: self[0], doc="The scale per joint.")
+    count = property(lambda self: self[1], doc="Samples seen.")
+
+
+if _period is not None:
+
+    class MeasurementScreen(_period.ScreenCore):  # noqa: D101 (the reference's)
+        __doc__ = PyMeasurementScreen.__doc__
+
+        def __init__(
+            self,
+            robot: Robot,
+            period: float,
+            jump_tolerance,
+            *,
+            confirm: int = 5,
+            kappa: float = 6.0,
+            warmup: int = 10,
+        ) -> None:
+            ref = PyMeasurementScreen(
+                robot, period, jump_tolerance, confirm=confirm, kappa=kappa,
+                warmup=warmup,
+            )  # fmt: skip
+            self._setup(
+                ref.period, ref.base, ref.vmax, ref.v_plausible, ref.q_low,
+                ref.q_high, ref.noise_q.floor, ref.noise_v.floor, ref.confirm,
+                ref.kappa, ref.warmup, ref.noise_q.window, ref.noise_q.clip,
+            )  # fmt: skip
+
+        @property
+        def noise_q(self) -> NoiseReading:
+            """The noise scale of the positions' consistency (a reading)."""
+            return NoiseReading(*self._noise_q)
+
+        @property
+        def noise_v(self) -> NoiseReading:
+            """The noise scale of the velocity's change per period (a reading)."""
+            return NoiseReading(*self._noise_v)
+
+    class TorqueResidual(_period.ResidualCore):  # noqa: D101 (the reference's)
+        __doc__ = PyTorqueResidual.__doc__
+
+        def __init__(
+            self,
+            torque_limit,
+            period: float,
+            time_constant: float = 0.1,
+            tolerance: float = 0.1,
+            floor: float = 0.01,
+        ) -> None:
+            alpha, persist, gain = _residual_constants(period, time_constant)
+            self._setup(
+                np.asarray(torque_limit, dtype=float), alpha, persist, gain,
+                float(tolerance), float(floor),
+            )  # fmt: skip
+
+else:
+    MeasurementScreen = PyMeasurementScreen  # type: ignore[misc]
+    TorqueResidual = PyTorqueResidual  # type: ignore[misc]
 
 
 class MomentumObserver:

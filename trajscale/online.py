@@ -39,7 +39,6 @@ import pinocchio as pin
 from .bounds import BoundsEstimator
 from .command import Command, ScalerStatus
 from .command import _Bits as _F
-from .control import path_torque
 from .filter import Bounds, FilterStatus, VSFilter
 from .guard import VelocityGuard
 from .jerkfilter import JerkStatus
@@ -242,7 +241,7 @@ class OnlineScaler:
         )
         self._tau_max = robot.torque_limit
         self._tau_min = -robot.torque_limit
-        self._tau_max_l = robot.torque_limit.tolist()
+        self.estimator.saturate_at(self._tau_max)  # the actuator's, no margin
         self.k = 0
         n = robot.n
         if jump_tolerance is None:
@@ -515,16 +514,16 @@ class OnlineScaler:
             bounds = kbe.update(x, x_dot, q, q_dot)
             status = 0
         self._bounds = bounds
-        tau_cmd = path_torque(kbe.b1, kbe.b2, u)
-        correction = kbe.b2 - kbe.b2_ff
+        # Non-finite torque: FloatingPointError -> INTERNAL_ERROR.
+        tau_cmd, tau, saturated, correction, model_torque = kbe.command(u)
         if comp is not None:
             tau_cmd = tau_cmd + comp
             correction = correction + comp
-        torques = tau_cmd.tolist()  # Python floats: cheaper than NumPy here
-        if not all(map(math.isfinite, torques)):
-            raise FloatingPointError("non-finite torque")  # -> INTERNAL_ERROR
-        tau = np.minimum(np.maximum(tau_cmd, self._tau_min), self._tau_max)
-        if any(abs(a) > m for a, m in zip(torques, self._tau_max_l, strict=True)):
+            if not np.all(np.isfinite(tau_cmd)):
+                raise FloatingPointError("non-finite torque")
+            tau = np.minimum(np.maximum(tau_cmd, self._tau_min), self._tau_max)
+            saturated = bool(np.any(np.abs(tau_cmd) > self._tau_max))
+        if saturated:
             flags |= _F.TORQUE_SATURATED
         if status & _INFEASIBLE:
             flags |= _F.INFEASIBLE
@@ -535,7 +534,7 @@ class OnlineScaler:
             self.use_filter
             and self._mode == _TRACK
             and not leg.approach
-            and self.residual.update(correction, tau_cmd - correction)
+            and self.residual.update(correction, model_torque)
         ):
             flags |= _F.MODEL_MISMATCH
         if leg.approach:
@@ -548,7 +547,7 @@ class OnlineScaler:
         dg = kbe.dq_path
         return Command(
             q_d=kbe.q_path,
-            q_dot_d=dg * x_dot,
+            q_dot_d=kbe.v_path,
             tau_cmd=tau_cmd,
             tau=tau,
             x=x,
@@ -688,6 +687,7 @@ class OnlineScaler:
             self._enter_hold(q)
             self._stop(_F.OFF_PATH, _HOLD)
         else:
+            leg.estimator.saturate_at(self._tau_max)
             self._leg = leg
 
     def _internal_error(self) -> Command:

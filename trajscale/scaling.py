@@ -453,14 +453,19 @@ def _tool_error(robot: Robot, q_d: np.ndarray, q: np.ndarray) -> float | None:
         return None
     model, data = robot.model, robot.new_data()
     frames = [robot.frame_id(f) for f in robot.tool_frames]
-    worst = 0.0
-    for qd_k, q_k in zip(q_d, q, strict=True):
-        pin.framesForwardKinematics(model, data, qd_k)
-        wanted = [data.oMf[f].translation.copy() for f in frames]
-        pin.framesForwardKinematics(model, data, q_k)
-        for f, p in zip(frames, wanted, strict=True):
-            worst = max(worst, float(np.linalg.norm(data.oMf[f].translation - p)))
-    return worst
+    fk, place, oMf = pin.forwardKinematics, pin.updateFramePlacement, data.oMf
+
+    def positions(qs: np.ndarray) -> np.ndarray:  # (samples, frames, 3) [m]
+        out = np.empty((len(qs), len(frames), 3))
+        for k, q_k in enumerate(qs):
+            fk(model, data, q_k)
+            for j, f in enumerate(frames):
+                place(model, data, f)
+                out[k, j] = oMf[f].translation
+        return out
+
+    d = positions(q_d) - positions(q)
+    return float(np.sqrt((d * d).sum(axis=-1)).max(initial=0.0))
 
 
 def scale_trajectory(

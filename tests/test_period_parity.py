@@ -1,0 +1,246 @@
+"""Unit tests: the compiled online period against its pure-Python references.
+
+``trajscale._period`` (``trajscale/_period_c/``) compiles the measurement
+screen, the torque residual, the bounds estimator's arithmetic, the limit
+monitor's test and the evaluation of splines and ellipses. Each is driven
+here with the same random inputs as its reference (readings with noise,
+jumps, sensor steps, NaN, wrong shapes and skipped periods; torques;
+random robot states on several robots and paths): the screen and the
+residual agree bit for bit, the estimator and the paths to 1e-12 relative
+(their matrix products sum in another order than NumPy's; the acceleration
+bounds, differences of torques, to 1e-12 of their own scale). With
+``TRAJSCALE_PURE_PYTHON=1`` the compiled classes are the references
+themselves, which the first test checks.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+from trajscale import load_robot
+from trajscale._compiled import PURE_PYTHON_ENV
+from trajscale._compiled import period as _period
+from trajscale.bounds import BoundsEstimator
+from trajscale.guard import VelocityGuard
+from trajscale.monitor import (
+    LimitMonitor,
+    MeasurementScreen,
+    PyMeasurementScreen,
+    PyTorqueResidual,
+    TorqueResidual,
+)
+from trajscale.path import Ellipse, Segment, Spline
+
+PURE = os.environ.get(PURE_PYTHON_ENV, "") not in ("", "0")
+compiled = pytest.mark.skipif(
+    _period is None, reason="trajscale._period not built (or disabled)"
+)
+T = 1e-3
+
+
+def test_the_period_kernels_are_built_unless_disabled():
+    """A ``pip install -e .`` with a compiler builds them; the variable
+    alone turns them off."""
+    if PURE:
+        assert _period is None
+        assert MeasurementScreen is PyMeasurementScreen
+        assert TorqueResidual is PyTorqueResidual
+    else:
+        assert _period is not None
+        assert MeasurementScreen.__mro__[1].__module__ == "trajscale._period"
+        assert TorqueResidual.__mro__[1].__module__ == "trajscale._period"
+
+
+def close(a, b, rtol=1e-12, scale=None) -> None:
+    """Equal to ``rtol`` of each entry, or of ``scale`` where one is given
+    (a bound that is a difference of large torques carries their rounding)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if scale is None:
+        scale = np.maximum(np.abs(a), np.abs(b))
+    assert np.all((a == b) | (np.abs(a - b) <= rtol * scale + 1e-300)), (a, b)
+
+
+def readings(rng, n: int, periods: int):
+    """A motion with noise and every kind of fault, and its period numbers."""
+    k, q, v = 0, rng.uniform(-1.0, 1.0, n), np.zeros(n)
+    offset = np.zeros(n)
+    noise = rng.choice([0.0, 1e-5, 1e-3])
+    for _ in range(periods):
+        a = rng.normal(0.0, 2.0, n)
+        v = np.clip(v + a * T, -1.5, 1.5)
+        q = q + v * T
+        qm = q + offset + rng.uniform(-noise, noise, n)
+        vm = v + rng.uniform(-10 * noise, 10 * noise, n)
+        roll = rng.random()
+        if roll < 0.02:  # a sensor step, kept
+            offset[rng.integers(n)] += rng.choice([-0.3, 0.2])
+        elif roll < 0.04:
+            qm = qm.copy()
+            qm[rng.integers(n)] = math.nan
+        elif roll < 0.06:
+            vm = vm.copy()
+            vm[rng.integers(n)] = math.inf
+        elif roll < 0.08:  # one wild reading
+            qm = qm + rng.choice([-1.0, 1.0]) * 0.5
+        elif roll < 0.09:
+            qm = qm.tolist()  # a list, as a caller may send
+        elif roll < 0.095:
+            qm = qm[:-1]  # the wrong size
+        elif roll < 0.1:
+            vm = "garbage"
+        skip = 1 if rng.random() > 0.02 else int(rng.integers(2, 6))
+        k += skip
+        yield qm, vm, k
+
+
+@compiled
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_the_screen_is_the_reference_bit_for_bit(name):
+    robot = load_robot(name)
+    rng = np.random.default_rng(hash(name) % 2**32)
+    for trial in range(3):
+        tol = 10.0 * robot.velocity_limit * T + 0.05 * (trial != 1)
+        a = MeasurementScreen(robot, T, tol)
+        b = PyMeasurementScreen(robot, T, tol)
+        for i, (q, v, k) in enumerate(readings(rng, robot.n, 1500)):
+            assert a.screen(q, v, k) == b.screen(q, v, k), i
+            for x, y in ((a.q, b.q), (a.q_dot, b.q_dot)):
+                assert (x is None) == (y is None)
+                if x is not None:
+                    np.testing.assert_array_equal(x, y)
+            assert a.offset == b.offset and a.offset_set == b.offset_set
+            assert (a.position_run, a.velocity_run, a.run_jumped) == (
+                b.position_run,
+                b.velocity_run,
+                b.run_jumped,
+            )
+            assert a.noise_q.mean == b.noise_q.mean
+            assert a.noise_q.count == b.noise_q.count
+            assert a.noise_v.mean == b.noise_v.mean
+            assert a.tolerance(3 * T) == b.tolerance(3 * T)
+            roll = rng.random()
+            if roll < 0.003:
+                a.rebase(), b.rebase()
+            elif roll < 0.005:
+                a.reset_offset(), b.reset_offset()
+            elif roll < 0.007:
+                a.clear_runs(), b.clear_runs()
+
+
+@compiled
+def test_the_residual_is_the_reference_bit_for_bit():
+    rng = np.random.default_rng(4)
+    limit = np.array([87.0, 87.0, 12.0, 1.5])
+    a, b = TorqueResidual(limit, T), PyTorqueResidual(limit, T)
+    hits = 0
+    for k in range(4000):
+        bias = 2.0 * (k > 1500)  # a persistent torque the model misses
+        corr = rng.normal(0.0, 0.5, 4) + bias
+        model = rng.normal(5.0, 1.0, 4)
+        out = a.update(corr, model)
+        assert out == b.update(corr, model)
+        hits += out
+        assert a.value == b.value and a.level == b.level
+        assert a.persists == b.persists
+        if k == 3000:
+            a.reset(), b.reset()
+    assert hits > 0  # the bias was found: the comparison saw both outcomes
+
+
+def estimators(robot, path, **kw):
+    fast = BoundsEstimator(robot, path, 200.0, 30.0, **kw)
+    ref = BoundsEstimator(robot, path, 200.0, 30.0, **kw)
+    ref._use_reference()
+    return fast, ref
+
+
+@compiled
+@pytest.mark.parametrize(
+    ("name", "weighted", "guard"),
+    [("panda", False, False), ("ur5", True, True), ("panda", [1, 0] * 3 + [1], False)],
+)
+def test_the_estimator_is_the_reference(name, weighted, guard):
+    """Random states along a spline: bounds, terms, joints and the command."""
+    robot = load_robot(name)
+    rng = np.random.default_rng(7)
+    lo, hi = robot.position_lower, robot.position_upper
+    mid, span = 0.5 * (lo + hi), 0.3 * (hi - lo)
+    pts = mid + span * rng.uniform(-1.0, 1.0, (5, robot.n))
+    path = Spline(pts, x_final=1.0)
+    if robot.n == 7:  # joint acceleration limits on some joints
+        robot.acceleration_limit = np.where(np.arange(7) % 2 == 0, 10.0, np.inf)
+    kw = {"inertia_weighted": weighted}
+    if guard:
+        kw |= {"guard": VelocityGuard(robot, path, grid=200), "period": T}
+    fast, ref = estimators(robot, path, **kw)
+    for _ in range(300):
+        x = rng.uniform(-0.05, 1.05)
+        xd = rng.uniform(0.0, 2.0)
+        q = path.evaluate(min(max(x, 0.0), 1.0))[0] + rng.normal(0.0, 0.01, robot.n)
+        qd = rng.normal(0.0, 0.5, robot.n)
+        a, b = fast.update(x, xd, q, qd), ref.update(x, xd, q, qd)
+        acc = [a.acc_min, a.acc_max]
+        close(acc, [b.acc_min, b.acc_max], scale=max(np.abs(acc).max(), 1.0))
+        close(a.vel_max, b.vel_max)
+        assert a.vel_min == b.vel_min == 0.0
+        for attr in ("q_path", "dq_path", "ddq_path", "b1", "b2", "b2_ff", "v_path"):
+            close(getattr(fast, attr), getattr(ref, attr))
+        assert fast.torque_joint == ref.torque_joint
+        assert fast.velocity_joint == ref.velocity_joint
+        u = rng.uniform(-5.0, 5.0)
+        ca, cb = fast.command(u), ref.command(u)
+        for i in (0, 1, 3, 4):
+            close(ca[i], cb[i])
+        assert ca[2] == cb[2]
+        fast.terms(x, xd, q, qd), ref.terms(x, xd, q, qd)
+        close(fast.b2, ref.b2)
+
+
+@compiled
+def test_a_non_finite_torque_raises_as_the_reference():
+    robot = load_robot("panda")
+    path = Segment(np.zeros(7), np.full(7, 0.3))
+    fast, ref = estimators(robot, path)
+    q = np.zeros(7)
+    for kbe in (fast, ref):
+        kbe.update(0.1, 0.2, q, q)
+        with pytest.raises(FloatingPointError):
+            kbe.command(math.inf)
+
+
+@compiled
+def test_paths_evaluate_as_their_references():
+    rng = np.random.default_rng(3)
+    paths = [
+        Spline(rng.normal(0.0, 1.0, (7, 3)), x_final=2.0),
+        Spline(rng.normal(0.0, 1.0, (5, 6)), x_final=0.5, ends="not-a-knot"),
+        Spline(rng.normal(0.0, 1.0, (2, 2)), x_final=1.5),
+        Ellipse([0.4, 0.0], [-0.4, 0.0], [0.0, 0.8]),
+    ]
+    for path in paths:
+        # Each derivative to 1e-12 of its size along the path (a natural
+        # end's Gamma'' = 0 is a cancellation, its rounding of that size).
+        sizes = [np.abs(d).max() for d in path.sample(np.linspace(0, path.x_final, 99))]
+        for x in np.r_[rng.uniform(-0.5, path.x_final + 0.5, 500), 0.0, path.x_final]:
+            out = zip(path.evaluate(x), path._evaluate_py(x), sizes, strict=True)
+            for a, b, size in out:
+                close(a, b, scale=size)
+
+
+@compiled
+def test_the_limit_monitor_trips_as_its_reference():
+    robot = load_robot("ur5")
+    path = Segment(np.zeros(6), np.full(6, 0.5))
+    mon = LimitMonitor(robot, path, 0.05)
+    rng = np.random.default_rng(5)
+    tripped = 0
+    for _ in range(2000):
+        q = rng.uniform(mon.low - 0.1, mon.high + 0.1)
+        v = rng.normal(0.0, 1.0, 6)
+        assert mon.tripped(q, v) == mon._tripped_py(q, v)
+        tripped += mon.tripped(q, v) >= 0
+    assert 0 < tripped < 2000

@@ -1,0 +1,43 @@
+/* trajscale._period: the online period's kernels (see common.h). */
+#define PERIOD_MODULE_MAIN
+#include "common.h"
+
+static PyMethodDef period_methods[] = {
+    {"spline_evaluate", (PyCFunction)(void (*)(void))spline_evaluate, METH_FASTCALL,
+     "spline_evaluate(coef, knots, x) -> (Gamma, Gamma', Gamma'')."},
+    {"ellipse_evaluate", (PyCFunction)(void (*)(void))ellipse_evaluate, METH_FASTCALL,
+     "ellipse_evaluate(center, axis_a, axis_b, x) -> (Gamma, Gamma', Gamma'')."},
+    {"limit_tripped", (PyCFunction)(void (*)(void))limit_tripped, METH_FASTCALL,
+     "limit_tripped(q, q_dot, low, high) -> first joint tripped, or -1."},
+    {NULL},
+};
+
+static struct PyModuleDef period_module = {
+    PyModuleDef_HEAD_INIT, "trajscale._period",
+    "The online period's kernels, compiled (see trajscale.monitor, "
+    "trajscale.bounds, trajscale.path).",
+    -1, period_methods,
+};
+
+PyMODINIT_FUNC
+PyInit__period(void)
+{
+    import_array();
+    PyTypeObject *types[] = {&ScreenType, &ResidualType, &EstimatorType};
+    const char *names[] = {"ScreenCore", "ResidualCore", "EstimatorCore"};
+    for (int i = 0; i < 3; i++)
+        if (PyType_Ready(types[i]) < 0)
+            return NULL;
+    PyObject *m = PyModule_Create(&period_module);
+    if (m == NULL)
+        return NULL;
+    for (int i = 0; i < 3; i++) {
+        Py_INCREF(types[i]);
+        if (PyModule_AddObject(m, names[i], (PyObject *)types[i]) < 0) {
+            Py_DECREF(types[i]);
+            Py_DECREF(m);
+            return NULL;
+        }
+    }
+    return m;
+}
