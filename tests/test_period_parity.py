@@ -244,3 +244,33 @@ def test_the_limit_monitor_trips_as_its_reference():
         assert mon.tripped(q, v) == mon._tripped_py(q, v)
         tripped += mon.tripped(q, v) >= 0
     assert 0 < tripped < 2000
+
+
+@compiled
+def test_the_jerk_filters_local_bounds_are_the_reference_bit_for_bit():
+    """On the Panda with its jerk and torque-rate limits, at random path
+    positions (and beyond the ends) and states."""
+    from trajscale.pathlimits import PathLimits, PyLocalBounds
+
+    robot = load_robot("panda")  # with Franka's published third-order limits
+    robot.acceleration_limit = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
+    robot.jerk_limit = np.array([7500.0, 3750, 5000, 6250, 7500, 10000, 10000])
+    robot.torque_rate_limit = np.full(7, 1000.0)
+    rng = np.random.default_rng(11)
+    pts = 0.5 * (robot.position_lower + robot.position_upper) + 0.4 * rng.uniform(
+        -1.0, 1.0, (4, robot.n)
+    )
+    limits = PathLimits(robot, Spline(pts), grid=300)
+    checked = 0
+    for x in np.r_[rng.uniform(-0.1, 1.1, 300), 0.0, 1.0]:
+        a, b = limits.local(x), PyLocalBounds(limits, x)
+        assert (a.velocity_bound, a.velocity_slope) == (
+            b.velocity_bound,
+            b.velocity_slope,
+        ) or (math.isnan(a.velocity_bound) and math.isnan(b.velocity_bound))
+        for _ in range(5):
+            v, acc = rng.uniform(0.0, 2.0), rng.normal(0.0, 5.0)
+            assert a.acceleration_bounds(v) == b.acceleration_bounds(v)
+            assert a.jerk_bounds(v, acc) == b.jerk_bounds(v, acc)
+            checked += math.isfinite(a.jerk_bounds(v, acc)[1])
+    assert checked > 0

@@ -82,6 +82,18 @@ class JerkStatus(enum.IntFlag):
         return flag_names(self)
 
 
+class _Bits:
+    """:class:`JerkStatus` bits as plain ints, for the per-period path.
+
+    ``IntFlag`` arithmetic costs about a microsecond an operation.
+    """
+
+
+for _flag in JerkStatus:
+    setattr(_Bits, _flag.name, int(_flag))
+_Bits.INFEASIBLE = int(JerkStatus.INFEASIBLE)
+
+
 class LocalLimits(Protocol):
     """The bounds at one path position (see :meth:`JerkLimits.local`).
 
@@ -255,9 +267,9 @@ class JerkFilter:
         if r_dot > v_max:
             # Track the velocity bound itself, which moves along the path.
             r_dot, r_ddot = v_max, here.velocity_slope * v
-            status |= JerkStatus.RDOT_SATURATED
+            status |= _Bits.RDOT_SATURATED
         elif r_dot < 0.0:
-            r_dot, r_ddot, status = 0.0, 0.0, status | JerkStatus.RDOT_SATURATED
+            r_dot, r_ddot, status = 0.0, 0.0, status | _Bits.RDOT_SATURATED
         # The viable top a period ahead, where it is below the velocity bound,
         # is the nominal law's ceiling (and, outrun, its target): it then
         # rides the look-ahead's wall instead of bouncing off it.
@@ -270,7 +282,7 @@ class JerkFilter:
             r_dot, r_ddot = top, slope * v
         j_lo, j_hi = here.jerk_bounds(v, a)
         if j_lo > j_hi:
-            status |= JerkStatus.JERK_EMPTY
+            status |= _Bits.JERK_EMPTY
             j_lo = j_hi = 0.5 * (j_lo + j_hi)
         a_lo, a_hi = here.acceleration_bounds(v)
         self.bounds = (a_lo, a_hi, v_max)
@@ -283,7 +295,7 @@ class JerkFilter:
         pj_lo, pj_hi = plan * j_lo, plan * j_hi
         bounds = (a_lo, a_hi, pj_lo, pj_hi)
         if brake:
-            status |= JerkStatus.BRAKE
+            status |= _Bits.BRAKE
             nominal = self._nominal_velocity(0.0, 0.0, *bounds)
         elif in_zone:
             c = zone[1]
@@ -306,7 +318,7 @@ class JerkFilter:
         else:
             nominal = self._nominal(r, r_dot, r_ddot, v_ceiling, *bounds)
         if nominal is None:
-            status |= JerkStatus.NOMINAL_FAILED
+            status |= _Bits.NOMINAL_FAILED
             j_nom = j_lo if a > 0.5 * (a_lo + a_hi) else j_hi
             state = None
         else:
@@ -325,22 +337,22 @@ class JerkFilter:
             if not ok:
                 j, ok = self._shield(j_nom, j_lo, j_hi, there, limits, 0.0, soft)
             if self._conflict:
-                status |= JerkStatus.LIMIT_CONFLICT
+                status |= _Bits.LIMIT_CONFLICT
             if not ok:
-                status |= JerkStatus.NOT_VIABLE
+                status |= _Bits.NOT_VIABLE
             elif state is not None or j != j_nom:
-                status |= JerkStatus.LOOK_AHEAD
+                status |= _Bits.LOOK_AHEAD
             state = self._advance(j)
         x1, v1, a1 = state
         if v1 < 0.0:  # a stop inside the period
             if a1 < 0.0:  # held at rest: the acceleration jumps to 0
-                status |= JerkStatus.LIMIT_CONFLICT
+                status |= _Bits.LIMIT_CONFLICT
             v1, a1 = 0.0, max(a1, 0.0)
         if x1 < x:  # never backward, even inside a period that ends at rest
             x1 = x
         if x1 > x_end:  # never past the end (only a broken state gets here)
             x1, v1, a1 = x_end, 0.0, 0.0
-            status |= JerkStatus.LIMIT_CONFLICT
+            status |= _Bits.LIMIT_CONFLICT
         scale = 1e-7 * (1.0 + abs(x_end))
         if x1 >= x_end - scale and v1 * T <= scale:
             # At the end to rounding (Ruckig's own precision): exactly there,
@@ -348,7 +360,7 @@ class JerkFilter:
             j_snap = -a / T
             if j_lo - 1e-9 * abs(j_lo) <= j_snap <= j_hi + 1e-9 * abs(j_hi):
                 x1, v1, a1 = x_end, 0.0, 0.0
-                status &= ~(JerkStatus.NOT_VIABLE | JerkStatus.LIMIT_CONFLICT)
+                status &= ~(_Bits.NOT_VIABLE | _Bits.LIMIT_CONFLICT)
         self.jerk = (a1 - a) / T
         self.a_mean = 0.5 * (a + a1)
         self.x, self.x_dot, self.x_ddot = x1, v1, a1

@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from .bounds import BoundsEstimator
-from .filter import Bounds, VSFilter
+from .filter import Bounds, VSFilter, _new_bounds
 from .jerkfilter import ConstantJerkLimits, JerkFilter
 from .path import Path, Segment
 from .pathlimits import LimitMargins, _interval, _tables
@@ -161,11 +161,11 @@ class Leg:
             r, r_dot, r_ddot = self.reference3(t)
             self.jerk = f.step(r, r_dot, r_ddot, self.jerk_limits, brake=frozen)
             lo, hi, v_max = f.bounds
-            return x, x_dot, f.a_mean, r, Bounds(lo, hi, 0.0, v_max), f.status_code
+            return x, x_dot, f.a_mean, r, _new_bounds(lo, hi, 0.0, v_max), f.status_code
         bounds = kbe.update(x, x_dot, q, q_dot)
         if extra is not None:
             lo, hi = kbe.acceleration_bounds(kbe.b1, kbe.b2 + extra)
-            bounds = Bounds(lo, hi, 0.0, bounds.vel_max)
+            bounds = _new_bounds(lo, hi, 0.0, bounds.vel_max)
         r, r_dot = self.reference(t, period, frozen)
         u = f.step(r, r_dot, bounds)
         if f.x >= self.x_end:  # the exact stop at the path end

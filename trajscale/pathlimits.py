@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ._compiled import period as _period
 from .path import Path
 from .robot import Robot
 
@@ -140,7 +141,7 @@ class PathLimits:
         self.dx = self.x_final / grid
         self._inv_dx = 1.0 / self.dx
         self._last = grid
-        self._last_local: tuple[float, LocalBounds] | None = None
+        self._last_local: tuple[float, PyLocalBounds] | None = None
         # The filter's bounds keep half of each margin; the look-ahead plans
         # within the whole margin (and the jerk reserve).
         m = margins
@@ -175,7 +176,9 @@ class PathLimits:
             self.velocity_cap = np.where(live, self.plan["vel"] / mag, np.inf).min(
                 axis=1
             )
-        self._families = _family_tables(self)
+        self._families = tuple(
+            np.ascontiguousarray(f, dtype=float) for f in _family_tables(self)
+        )
 
     # ---- coefficients
 
@@ -241,7 +244,7 @@ class PathLimits:
             lo, hi = np.maximum(lo, lo2), np.minimum(hi, hi2)
         return lo, hi
 
-    def local(self, x: float) -> LocalBounds:
+    def local(self, x: float) -> PyLocalBounds:
         """The filter's bounds at ``x``, cheap to evaluate at several states.
 
         The last one is kept: a period's bounds at its next position are
@@ -250,7 +253,13 @@ class PathLimits:
         last = self._last_local
         if last is not None and last[0] == x:
             return last[1]
-        here = LocalBounds(self, x)
+        if _period is not None:  # compiled: PyLocalBounds bit for bit
+            acc, jerk = self._families
+            here = _period.LocalBoundsCore(
+                self._cap, acc, jerk, self._inv_dx, self.x_final, self._last, x
+            )
+        else:
+            here = PyLocalBounds(self, x)
         self._last_local = (x, here)
         return here
 
@@ -284,8 +293,12 @@ class PathLimits:
         }
 
 
-class LocalBounds:
+class PyLocalBounds:
     """The filter's bounds at one path position, over Python floats.
+
+    The readable reference of ``trajscale._period.LocalBoundsCore``, which
+    :meth:`PathLimits.local` returns where it is built (the same
+    attributes and methods, the same numbers).
 
     The coefficients are interpolated at ``x`` once; the bounds at several
     velocities and accelerations then cost a loop over the joints each (for
@@ -452,7 +465,7 @@ def _family(coef: np.ndarray, limit: np.ndarray, drifts: tuple) -> tuple:
 
 
 def _family_tables(limits: PathLimits) -> tuple[np.ndarray, np.ndarray]:
-    """The filter's limit families on the grid, for :class:`LocalBounds`.
+    """The filter's limit families on the grid, for :class:`PyLocalBounds`.
 
     Acceleration rows ``(coef, limit, b, g, f)`` (``|coef a + b v^2 + g + f
     v| <= limit``: torque, then joint acceleration) and jerk rows ``(coef,

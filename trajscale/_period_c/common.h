@@ -7,6 +7,7 @@
  *   estimator.c trajscale.bounds.BoundsEstimator's per-period arithmetic
  *   path.c      trajscale.path.Spline.evaluate and Ellipse.evaluate
  *   limits.c    trajscale.monitor.LimitMonitor.tripped
+ *   local.c     trajscale.pathlimits.PyLocalBounds
  *   module.c    the module.
  * Where the reference uses NumPy's matrix product the sums here run in
  * index order: equal to it within rounding, not always bit for bit.
@@ -148,6 +149,7 @@ noise_update(Noise *s, const double *d, Py_ssize_t n)
 extern PyTypeObject ScreenType;
 extern PyTypeObject ResidualType;
 extern PyTypeObject EstimatorType;
+extern PyTypeObject LocalType;
 PyObject *spline_evaluate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
 PyObject *ellipse_evaluate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
 PyObject *limit_tripped(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);

@@ -23,15 +23,16 @@ PyMODINIT_FUNC
 PyInit__period(void)
 {
     import_array();
-    PyTypeObject *types[] = {&ScreenType, &ResidualType, &EstimatorType};
-    const char *names[] = {"ScreenCore", "ResidualCore", "EstimatorCore"};
-    for (int i = 0; i < 3; i++)
+    PyTypeObject *types[] = {&ScreenType, &ResidualType, &EstimatorType, &LocalType};
+    const char *names[] = {"ScreenCore", "ResidualCore", "EstimatorCore",
+                           "LocalBoundsCore"};
+    for (int i = 0; i < 4; i++)
         if (PyType_Ready(types[i]) < 0)
             return NULL;
     PyObject *m = PyModule_Create(&period_module);
     if (m == NULL)
         return NULL;
-    for (int i = 0; i < 3; i++) {
+    for (int i = 0; i < 4; i++) {
         Py_INCREF(types[i]);
         if (PyModule_AddObject(m, names[i], (PyObject *)types[i]) < 0) {
             Py_DECREF(types[i]);
