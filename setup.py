@@ -5,6 +5,11 @@
   and trajscale runs the pure-Python law (``trajscale.filter.IMPLEMENTATION``
   tells which). It is built without floating-point contraction (no fused
   multiply-add), so that it is bit-for-bit the Python reference.
+* ``trajscale._period`` (``trajscale/_period_c/``), the rest of the online
+  period compiled (the measurement screen, the torque residual, the bounds
+  estimator's arithmetic, the jerk filter's local bounds, spline and
+  ellipse evaluation; see ``trajscale/_compiled.py``), optional in the same
+  way; it includes NumPy's C headers (a build requirement).
 * A wheel carries ``robots/`` and ``configs/`` as ``trajscale/_data/``; an
   editable install reads them from the checkout (``trajscale/_resources.py``).
 """
