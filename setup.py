@@ -46,6 +46,7 @@ class BuildPy(build_py):
 setup(
     ext_modules=[
         Extension("trajscale._vsf", ["trajscale/_vsf.c"], optional=True),
+        Extension("trajscale._plant", ["trajscale/_plant.c"], optional=True),
     ],
     cmdclass={"build_ext": BuildExt, "build_py": BuildPy},
 )

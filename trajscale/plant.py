@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from operator import mul as _mul
@@ -47,9 +48,11 @@ from operator import mul as _mul
 import numpy as np
 import pinocchio as pin
 
+from .filter import PURE_PYTHON_ENV
 from .robot import Robot
 
 __all__ = [
+    "IMPLEMENTATION",
     "INTEGRATORS",
     "NOISE_DISTRIBUTIONS",
     "MeasurementNoise",
@@ -68,6 +71,20 @@ INTEGRATORS = {
 
 #: Error estimate [m or rad, m/s or rad/s] an adaptive step must be below.
 _TOLERANCE = 1e-11
+
+_plant = None
+if os.environ.get(PURE_PYTHON_ENV, "") in ("", "0"):
+    try:
+        from . import _plant
+    except ImportError:  # not built (no compiler at install): pure Python
+        _plant = None
+
+#: Which code runs the Dormand-Prince steps and the fixed-step RK4 of a
+#: :class:`Plant`: ``"C"`` (the compiled kernel ``trajscale._plant``, the
+#: same arithmetic around the same ``pinocchio.aba`` calls) or ``"Python"``
+#: (the reference below, used where the extension is not built or
+#: ``TRAJSCALE_PURE_PYTHON`` is set, as for the filter).
+IMPLEMENTATION = "Python" if _plant is None else "C"
 
 #: Distributions of :class:`MeasurementNoise`, and what its amplitudes mean.
 NOISE_DISTRIBUTIONS = {
@@ -278,6 +295,10 @@ class Plant:
         self._rng = np.random.default_rng(noise.seed if noise else 0)
         self._vmax = robot.velocity_limit.tolist() if velocity_saturation else None
         self._damping = robot.damping.tolist()
+        # The compiled integrators (None: the Python ones), the limits as
+        # the arrays they read.
+        self._kernel = _kernel(self._model, self._data, robot.damping)
+        self._vmax_a = None if self._vmax is None else np.array(self._vmax)
         self.integrator = integrator
         #: Periods the adaptive integrator left to the fixed-step RK4.
         self.rk4_periods = 0
@@ -286,7 +307,9 @@ class Plant:
             if _constant_inertia(self._model):
                 self._step = _ExactStep(self._model, self._data, robot.damping)
             else:
-                self._step = _DormandPrince(self._model, self._data, robot.damping)
+                self._step = _DormandPrince(
+                    self._model, self._data, robot.damping, self._kernel
+                )
             self._vlim = (
                 (robot.velocity_limit * (1.0 - 1e-9)).tolist()
                 if velocity_saturation
@@ -336,6 +359,22 @@ class Plant:
                 return
             self.rk4_periods += 1
         h = duration / steps
+        if self._kernel is not None:
+            n = self.q.size
+            q1, v1 = np.empty(n), np.empty(n)
+            self._kernel.rk4(
+                np.ascontiguousarray(self.q, dtype=float),
+                np.ascontiguousarray(self.q_dot, dtype=float),
+                np.ascontiguousarray(tau, dtype=float),
+                h,
+                steps,
+                self._vmax_a,
+                q1,
+                v1,
+            )
+            self.q, self.q_dot = q1, v1
+            self.t += duration
+            return
         q, v = _rk4(
             self._model,
             self._data,
@@ -361,6 +400,23 @@ class Plant:
         self.q = self.q + np.sign(self.q_dot) * (speed - 0.5 * decel * t_stop) * t_stop
         self.q_dot = np.sign(self.q_dot) * np.maximum(speed - decel * duration, 0.0)
         self.t += duration
+
+
+def _kernel(model, data, damping: np.ndarray):
+    """The compiled integrators of a plant, or ``None`` without them."""
+    if _plant is None:
+        return None
+    n = model.nv
+    return _plant.Dynamics(
+        pin.aba,
+        model,
+        data,
+        np.array(damping, dtype=float),
+        np.empty(n),
+        np.empty(n),
+        np.empty(n),
+        _TOLERANCE,
+    )
 
 
 def _rk4(model, data, q, v, tau, damping, vmax, h, steps):
@@ -648,51 +704,114 @@ _DP_E = _DP_A[6] - np.array(
 class _DormandPrince:
     """One period by the embedded Runge-Kutta pair 5(4) of Dormand and Prince.
 
-    The period is one step, halved until every step's error estimate (the
-    difference of the fifth- and fourth-order solutions, on positions and
-    velocities) is below :data:`_TOLERANCE`; the fifth-order solution is
-    kept. ``None`` (the caller's RK4 then runs) where that would take as
-    many steps as the RK4, or the velocity saturation could act.
+    The period is ``sub`` equal steps, the fewest for which every step's
+    error estimate (the difference of the fifth- and fourth-order
+    solutions, on positions and velocities) is below :data:`_TOLERANCE`;
+    the fifth-order solution is kept. ``None`` (the caller's RK4 then runs)
+    where that would take as many steps as the RK4, or the velocity
+    saturation could act.
+
+    The search for ``sub`` starts from the count the estimate predicts
+    from the last period (the local error of a step of ``h`` goes as
+    ``h^5``), so that a period rarely pays a rejected attempt; a rejected
+    attempt predicts the next count the same way. The accepted result is
+    whatever count passes, so the error bound holds either way.
     """
 
-    def __init__(self, model, data, damping: np.ndarray) -> None:
+    def __init__(self, model, data, damping: np.ndarray, kernel=None) -> None:
         self._model, self._data = model, data
         self._damping = np.asarray(damping, dtype=float)
         self._n = n = model.nv
         self._k = np.empty((7, 2 * n))
+        self._a0 = np.empty(n)  # the acceleration at the period's start
+        self._rows: dict[float, list[np.ndarray]] = {}
+        self._kernel = kernel  # trajscale._plant.Dynamics, or None
+        self._vlim_list, self._vlim = None, None  # the last vlim, as an array
+        #: The step count to try first on the next period.
+        self.sub = 1
 
     def __call__(self, q, v, tau, T, steps, vlim, vmax):
-        sub = 1
+        if vlim is not self._vlim_list:
+            self._vlim_list = vlim
+            self._vlim = None if vlim is None else np.array(vlim, dtype=float)
+        if self._kernel is not None:
+            q = np.ascontiguousarray(q, dtype=float)
+            v = np.ascontiguousarray(v, dtype=float)
+            tau = np.ascontiguousarray(tau, dtype=float)
+        n = self._n
+        q1, v1 = np.empty(n), np.empty(n)
+        sub, fresh = max(1, min(self.sub, steps - 1)), True
         while sub < steps:
-            out = self._run(q, v, tau, T / sub, sub, vlim)
-            if out is not _SPLIT:
-                return out
-            sub *= 2
+            code, err = self._run(q, v, tau, T / sub, sub, vlim, fresh, q1, v1)
+            fresh = False
+            if code == _OK:
+                self.sub = min(sub, _steps_for(sub, err))
+                return q1, v1
+            self.sub = sub
+            if code == _LIMIT:
+                return None
+            sub = max(sub + 1, _steps_for(sub, err))
         return None
 
-    def _run(self, q, v, tau, h, sub, vlim):
+    def _run(self, q, v, tau, h, sub, vlim, fresh, q_out, v_out):
+        """``sub`` steps of ``h`` [s]: ``(code, error estimate)``.
+
+        ``_OK`` (the result in ``q_out``, ``v_out``; the largest estimate),
+        ``_SPLIT`` (the first estimate above :data:`_TOLERANCE`) or
+        ``_LIMIT`` (a step not clear of the velocity limits). ``fresh``
+        false: the acceleration at ``(q, v)`` is the last call's.
+        """
+        if self._kernel is not None:
+            return self._kernel.dopri(
+                q, v, tau, h, sub, self._vlim, fresh, q_out, v_out
+            )
         n, k = self._n, self._k
         aba, model, data, damping = pin.aba, self._model, self._data, self._damping
-        a_rows = [(_DP_A[i, :i] * h) for i in range(7)]
+        a_rows = self._rows.get(h)
+        if a_rows is None:
+            a_rows = self._rows[h] = [(_DP_A[i, :i] * h) for i in range(7)]
         y = np.concatenate((q, v))
+        if fresh:
+            self._a0[:] = aba(model, data, q, v, tau - damping * v)
         k[0, :n] = v
-        k[0, n:] = aba(model, data, q, v, tau - damping * v)
+        k[0, n:] = self._a0
+        worst = 0.0
         for _ in range(sub):
             for i in range(1, 7):
                 yi = y + a_rows[i] @ k[:i]
                 vi = yi[n:]
                 k[i, :n] = vi
                 k[i, n:] = aba(model, data, yi[:n], vi, tau - damping * vi)
-            if float(np.abs(h * (_DP_E @ k)).max()) > _TOLERANCE:
-                return _SPLIT
+            err = float(np.abs(h * (_DP_E @ k)).max())
+            if err > _TOLERANCE:
+                return _SPLIT, err
+            if err > worst or err != err:  # NaN propagates, as the kernel's
+                worst = err
             if vlim is not None and not _clear_of_limits(
                 y[n:].tolist(), yi[n:].tolist(), k[0, n:].tolist(), k[6, n:].tolist(),
                 h, vlim,
             ):  # fmt: skip
-                return None
+                return _LIMIT, worst
             y = yi
             k[0] = k[6]  # first same as last
-        return y[:n].copy(), y[n:].copy()
+        q_out[:] = y[:n]
+        v_out[:] = y[n:]
+        return _OK, worst
 
 
-_SPLIT = object()  # the error estimate asks for shorter steps
+def _steps_for(sub: int, err: float) -> int:
+    """Steps per period that bring the estimate to half the tolerance.
+
+    From the estimate ``err`` of a step of ``sub`` per period: the local
+    error goes as the step's fifth power. At least one.
+    """
+    if not err > 0.0:
+        return 1
+    ratio = err / (0.5 * _TOLERANCE)
+    if not ratio < 1e30:  # inf or NaN: as many as allowed
+        return 1 << 30
+    return max(1, math.ceil(sub * ratio**0.2))
+
+
+# The codes of _DormandPrince._run (those of the kernel).
+_OK, _SPLIT, _LIMIT = 0, 1, 2

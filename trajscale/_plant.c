@@ -1,0 +1,508 @@
+/* The plant's integrators over one control period (trajscale/plant.py),
+ * compiled.
+ *
+ * A transcription of the pure-Python reference in trajscale/plant.py: the
+ * Dormand-Prince 5(4) steps of _DormandPrince._run (stage sums, error
+ * estimate, _clear_of_limits) and the fixed-step RK4 of _rk4 (its velocity
+ * saturation included), in the same order of operations, built without
+ * floating-point contraction (setup.py passes -ffp-contract=off). The
+ * forward dynamics stay Pinocchio's: pinocchio.aba is called back through
+ * the Python C API on three preallocated float64 arrays (q, v, tau - F v)
+ * that this module writes in place, so nothing but the call and its result
+ * is allocated per stage. The choice of the number of steps per period
+ * (_DormandPrince.__call__) stays in Python, shared by both paths.
+ *
+ * One type, Dynamics(aba, model, data, damping, q_buf, v_buf, tau_buf,
+ * tolerance), with two methods:
+ *   dopri(q, v, tau, h, sub, vlim, fresh, q_out, v_out) -> (code, error)
+ *   rk4(q, v, tau, h, steps, vmax, q_out, v_out) -> None
+ * Arrays are C-contiguous float64 buffers of n = len(damping) numbers;
+ * vlim and vmax may be None (no velocity saturation).
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+/* Codes of dopri, as _DormandPrince._run's in plant.py. */
+#define DP_OK 0
+#define DP_SPLIT 1 /* an error estimate above the tolerance */
+#define DP_LIMIT 2 /* the velocity saturation could act */
+
+/* Dormand-Prince 5(4): the stage matrix (its last row the fifth-order
+ * weights, first same as last) and the difference of the two solutions,
+ * as plant.py's _DP_A and _DP_E (the same quotients, rounded the same). */
+static double DP_A[7][7];
+static double DP_E[7];
+
+static void
+dp_tables(void)
+{
+    static const double a[7][7] = {
+        {0, 0, 0, 0, 0, 0, 0},
+        {1.0 / 5, 0, 0, 0, 0, 0, 0},
+        {3.0 / 40, 9.0 / 40, 0, 0, 0, 0, 0},
+        {44.0 / 45, -56.0 / 15, 32.0 / 9, 0, 0, 0, 0},
+        {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729, 0, 0,
+         0},
+        {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176,
+         -5103.0 / 18656, 0, 0},
+        {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84,
+         0},
+    };
+    static const double b4[7] = {5179.0 / 57600,     0,
+                                 7571.0 / 16695,     393.0 / 640,
+                                 -92097.0 / 339200, 187.0 / 2100,
+                                 1.0 / 40};
+    memcpy(DP_A, a, sizeof(a));
+    for (int j = 0; j < 7; j++)
+        DP_E[j] = a[6][j] - b4[j];
+}
+
+typedef struct {
+    PyObject_HEAD
+    PyObject *aba, *model, *data;
+    PyObject *bufs[3]; /* the arrays aba reads: q, v, tau - F v */
+    Py_buffer views[3];
+    int held; /* how many of views are held */
+    Py_ssize_t n;
+    double tolerance;
+    double *mem; /* all of the below: one allocation */
+    double *damping, *a0, *y, *yi, *k; /* k: 7 x 2n */
+    double *rk;                        /* the RK4's 12 arrays of n */
+} DynObject;
+
+static int
+dyn_clear(DynObject *self)
+{
+    Py_CLEAR(self->aba);
+    Py_CLEAR(self->model);
+    Py_CLEAR(self->data);
+    for (int i = 0; i < 3; i++)
+        Py_CLEAR(self->bufs[i]);
+    return 0;
+}
+
+static void
+dyn_release(DynObject *self)
+{
+    for (int i = 0; i < self->held; i++)
+        PyBuffer_Release(&self->views[i]);
+    self->held = 0;
+    PyMem_Free(self->mem);
+    self->mem = NULL;
+}
+
+static void
+dyn_dealloc(DynObject *self)
+{
+    PyObject_GC_UnTrack(self);
+    dyn_release(self);
+    dyn_clear(self);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+static int
+dyn_traverse(DynObject *self, visitproc visit, void *arg)
+{
+    Py_VISIT(self->aba);
+    Py_VISIT(self->model);
+    Py_VISIT(self->data);
+    for (int i = 0; i < 3; i++)
+        Py_VISIT(self->bufs[i]);
+    return 0;
+}
+
+/* A C-contiguous buffer of n doubles (writable if asked). */
+static int
+vec(PyObject *obj, Py_buffer *view, Py_ssize_t n, int writable,
+    const char *what)
+{
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT |
+                (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, view, flags) < 0)
+        return -1;
+    if (view->itemsize != (Py_ssize_t)sizeof(double) ||
+        view->len != n * (Py_ssize_t)sizeof(double) ||
+        (view->format != NULL && strcmp(view->format, "d") != 0)) {
+        PyErr_Format(PyExc_ValueError,
+                     "trajscale._plant: %s must be %zd float64 numbers", what,
+                     n);
+        PyBuffer_Release(view);
+        return -1;
+    }
+    return 0;
+}
+
+static int
+dyn_init(DynObject *self, PyObject *args, PyObject *kwds)
+{
+    PyObject *aba, *model, *data, *damping, *b[3];
+    double tol;
+    static char *kwlist[] = {"aba",   "model",   "data",      "damping",
+                             "q_buf", "v_buf",   "tau_buf",   "tolerance",
+                             NULL};
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "OOOOOOOd", kwlist, &aba,
+                                     &model, &data, &damping, &b[0], &b[1],
+                                     &b[2], &tol))
+        return -1;
+    dyn_release(self);
+    dyn_clear(self);
+    Py_buffer dv;
+    if (PyObject_GetBuffer(damping, &dv, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) <
+        0)
+        return -1;
+    Py_ssize_t n = dv.len / (Py_ssize_t)sizeof(double);
+    if (n < 1 || dv.itemsize != (Py_ssize_t)sizeof(double)) {
+        PyBuffer_Release(&dv);
+        PyErr_SetString(PyExc_ValueError,
+                        "trajscale._plant: damping must be float64 numbers");
+        return -1;
+    }
+    self->mem = PyMem_Malloc(sizeof(double) * (size_t)(32 * n));
+    if (self->mem == NULL) {
+        PyBuffer_Release(&dv);
+        PyErr_NoMemory();
+        return -1;
+    }
+    self->n = n;
+    self->damping = self->mem;
+    self->a0 = self->damping + n;
+    self->y = self->a0 + n;     /* 2n */
+    self->yi = self->y + 2 * n; /* 2n */
+    self->k = self->yi + 2 * n; /* 7 x 2n */
+    self->rk = self->k + 14 * n; /* 12 x n */
+    memcpy(self->damping, dv.buf, sizeof(double) * (size_t)n);
+    PyBuffer_Release(&dv);
+    static const char *names[3] = {"q_buf", "v_buf", "tau_buf"};
+    for (int i = 0; i < 3; i++) {
+        if (vec(b[i], &self->views[i], n, 1, names[i]) < 0)
+            return -1;
+        self->held = i + 1;
+        Py_INCREF(b[i]);
+        self->bufs[i] = b[i];
+    }
+    Py_INCREF(aba);
+    Py_INCREF(model);
+    Py_INCREF(data);
+    self->aba = aba;
+    self->model = model;
+    self->data = data;
+    self->tolerance = tol;
+    return 0;
+}
+
+/* out = aba(model, data, q, v, tau - F v): n accelerations. */
+static int
+accel(DynObject *self, const double *q, const double *v, const double *tau,
+      double *out)
+{
+    Py_ssize_t n = self->n;
+    double *qb = self->views[0].buf, *vb = self->views[1].buf,
+           *tb = self->views[2].buf;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        qb[i] = q[i];
+        vb[i] = v[i];
+        tb[i] = tau[i] - self->damping[i] * v[i];
+    }
+    PyObject *args[5] = {self->model, self->data, self->bufs[0],
+                         self->bufs[1], self->bufs[2]};
+    PyObject *r = PyObject_Vectorcall(self->aba, args, 5, NULL);
+    if (r == NULL)
+        return -1;
+    Py_buffer view;
+    if (vec(r, &view, n, 0, "pinocchio.aba's result") < 0) {
+        Py_DECREF(r);
+        return -1;
+    }
+    memcpy(out, view.buf, sizeof(double) * (size_t)n);
+    PyBuffer_Release(&view);
+    Py_DECREF(r);
+    return 0;
+}
+
+/* plant.py's _clear_of_limits, on the velocities and accelerations at the
+ * two ends of a step of h [s]. */
+static int
+clear_of_limits(const double *v0, const double *v1, const double *a0,
+                const double *a1, double h, const double *vlim, Py_ssize_t n)
+{
+    double half = 0.5 * h;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double x0 = fabs(v0[i]), x1 = fabs(v1[i]);
+        if ((x0 > x1 ? x0 : x1) + half * fabs(a1[i] - a0[i]) >= vlim[i])
+            return 0;
+    }
+    return 1;
+}
+
+/* Buffers of the arguments: inputs (read) then outputs (written). */
+typedef struct {
+    Py_buffer b[6];
+    int held;
+} Views;
+
+static void
+views_release(Views *vs)
+{
+    for (int i = 0; i < vs->held; i++)
+        PyBuffer_Release(&vs->b[i]);
+    vs->held = 0;
+}
+
+static int
+views_get(Views *vs, PyObject *obj, Py_ssize_t n, int writable,
+          const char *what, double **ptr)
+{
+    if (obj == Py_None) {
+        *ptr = NULL;
+        return 0;
+    }
+    if (vec(obj, &vs->b[vs->held], n, writable, what) < 0)
+        return -1;
+    *ptr = vs->b[vs->held++].buf;
+    return 0;
+}
+
+/* dopri(q, v, tau, h, sub, vlim, fresh, q_out, v_out) -> (code, error)
+ *
+ * sub steps of h [s] of Dormand-Prince 5(4) from (q, v) with tau held, as
+ * _DormandPrince._run: DP_SPLIT (and that step's error estimate) at the
+ * first step whose estimate is above the tolerance, DP_LIMIT where a step
+ * is not clear of the velocity limits vlim (None: not checked), else DP_OK
+ * with the fifth-order solution in q_out, v_out and the largest estimate.
+ * fresh false reuses the acceleration at (q, v) of the previous call (the
+ * same period, tried again with shorter steps).
+ */
+static PyObject *
+dyn_dopri(DynObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 9) {
+        PyErr_SetString(PyExc_TypeError,
+                        "dopri(q, v, tau, h, sub, vlim, fresh, q_out, v_out)");
+        return NULL;
+    }
+    if (self->mem == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "Dynamics not initialised");
+        return NULL;
+    }
+    double h = PyFloat_AsDouble(args[3]);
+    long sub = PyLong_AsLong(args[4]);
+    int fresh = PyObject_IsTrue(args[6]);
+    if (PyErr_Occurred() || fresh < 0)
+        return NULL;
+    Py_ssize_t n = self->n, m = 2 * n;
+    Views vs = {.held = 0};
+    double *q, *v, *tau, *vlim, *qo, *vo;
+    if (views_get(&vs, args[0], n, 0, "q", &q) < 0 ||
+        views_get(&vs, args[1], n, 0, "v", &v) < 0 ||
+        views_get(&vs, args[2], n, 0, "tau", &tau) < 0 ||
+        views_get(&vs, args[5], n, 0, "vlim", &vlim) < 0 ||
+        views_get(&vs, args[7], n, 1, "q_out", &qo) < 0 ||
+        views_get(&vs, args[8], n, 1, "v_out", &vo) < 0)
+        goto fail;
+    if (q == NULL || v == NULL || tau == NULL || qo == NULL || vo == NULL) {
+        PyErr_SetString(PyExc_TypeError, "dopri: only vlim may be None");
+        goto fail;
+    }
+    double ah[7][7];
+    for (int i = 0; i < 7; i++)
+        for (int j = 0; j < i; j++)
+            ah[i][j] = DP_A[i][j] * h;
+    double *y = self->y, *k = self->k;
+    memcpy(y, q, sizeof(double) * (size_t)n);
+    memcpy(y + n, v, sizeof(double) * (size_t)n);
+    if (fresh && accel(self, q, v, tau, self->a0) < 0)
+        goto fail;
+    memcpy(k, v, sizeof(double) * (size_t)n);
+    memcpy(k + n, self->a0, sizeof(double) * (size_t)n);
+    double *yi = self->yi;
+    double worst = 0.0;
+    int code = DP_OK;
+    for (long s = 0; s < sub; s++) {
+        for (int i = 1; i < 7; i++) {
+            for (Py_ssize_t c = 0; c < m; c++) {
+                double acc = 0.0;
+                for (int j = 0; j < i; j++)
+                    acc += ah[i][j] * k[j * m + c];
+                yi[c] = y[c] + acc;
+            }
+            double *ki = k + i * m;
+            memcpy(ki, yi + n, sizeof(double) * (size_t)n);
+            if (accel(self, yi, yi + n, tau, ki + n) < 0)
+                goto fail;
+        }
+        double err = 0.0;
+        for (Py_ssize_t c = 0; c < m; c++) {
+            double e = 0.0;
+            for (int j = 0; j < 7; j++)
+                e += DP_E[j] * k[j * m + c];
+            e = fabs(h * e);
+            if (e > err || e != e) /* NaN propagates, as NumPy's max */
+                err = e;
+        }
+        if (err > self->tolerance) {
+            code = DP_SPLIT;
+            worst = err;
+            break;
+        }
+        if (err > worst || err != err)
+            worst = err;
+        if (vlim != NULL &&
+            !clear_of_limits(y + n, yi + n, k + n, k + 6 * m + n, h, vlim, n)) {
+            code = DP_LIMIT;
+            break;
+        }
+        memcpy(y, yi, sizeof(double) * (size_t)m);
+        memcpy(k, k + 6 * m, sizeof(double) * (size_t)m); /* FSAL */
+    }
+    if (code == DP_OK) {
+        memcpy(qo, y, sizeof(double) * (size_t)n);
+        memcpy(vo, y + n, sizeof(double) * (size_t)n);
+    }
+    views_release(&vs);
+    return Py_BuildValue("id", code, worst);
+fail:
+    views_release(&vs);
+    return NULL;
+}
+
+/* rk4(q, v, tau, h, steps, vmax, q_out, v_out) -> None
+ *
+ * plant.py's _rk4: steps classical RK4 steps of h [s]; a joint at its
+ * velocity limit vmax (None: no saturation) at the start of a step keeps
+ * its acceleration zeroed at every stage while it pushes outward, and the
+ * velocities are clipped to the limits after every step.
+ */
+static PyObject *
+dyn_rk4(DynObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 8) {
+        PyErr_SetString(PyExc_TypeError,
+                        "rk4(q, v, tau, h, steps, vmax, q_out, v_out)");
+        return NULL;
+    }
+    if (self->mem == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "Dynamics not initialised");
+        return NULL;
+    }
+    double h = PyFloat_AsDouble(args[3]);
+    long steps = PyLong_AsLong(args[4]);
+    if (PyErr_Occurred())
+        return NULL;
+    Py_ssize_t n = self->n;
+    Views vs = {.held = 0};
+    double *q0, *v0, *tau, *vmax, *qo, *vo;
+    if (views_get(&vs, args[0], n, 0, "q", &q0) < 0 ||
+        views_get(&vs, args[1], n, 0, "v", &v0) < 0 ||
+        views_get(&vs, args[2], n, 0, "tau", &tau) < 0 ||
+        views_get(&vs, args[5], n, 0, "vmax", &vmax) < 0 ||
+        views_get(&vs, args[6], n, 1, "q_out", &qo) < 0 ||
+        views_get(&vs, args[7], n, 1, "v_out", &vo) < 0)
+        goto fail;
+    if (q0 == NULL || v0 == NULL || tau == NULL || qo == NULL || vo == NULL) {
+        PyErr_SetString(PyExc_TypeError, "rk4: only vmax may be None");
+        goto fail;
+    }
+    double *q = self->rk, *v = q + n, *qs = v + n, *vs1 = qs + n,
+           *vs2 = vs1 + n, *vs3 = vs2 + n, *vs4 = vs3 + n, *sign = vs4 + n,
+           *a1 = sign + n, *a2 = a1 + n, *a3 = a2 + n, *a4 = a3 + n;
+    size_t bytes = sizeof(double) * (size_t)n;
+    memcpy(q, q0, bytes);
+    memcpy(v, v0, bytes);
+    double half = 0.5 * h, sixth = h / 6.0;
+    /* One stage: the state (q + c dq, v + c dv) into qs, vout; its
+     * acceleration into a, zeroed where a pinned joint pushes outward. */
+#define STAGE(c, dq, dv, vout, a)                                           \
+    do {                                                                    \
+        for (Py_ssize_t i = 0; i < n; i++) {                                \
+            qs[i] = q[i] + (c) * (dq)[i];                                   \
+            (vout)[i] = v[i] + (c) * (dv)[i];                               \
+        }                                                                   \
+        if (accel(self, qs, (vout), tau, (a)) < 0)                          \
+            goto fail;                                                      \
+        for (Py_ssize_t i = 0; i < n; i++)                                  \
+            if (sign[i] != 0.0 && (a)[i] * sign[i] > 0.0)                   \
+                (a)[i] = 0.0;                                               \
+    } while (0)
+    for (long s = 0; s < steps; s++) {
+        for (Py_ssize_t i = 0; i < n; i++)
+            sign[i] = (vmax != NULL && fabs(v[i]) >= vmax[i])
+                          ? (v[i] > 0.0 ? 1.0 : -1.0)
+                          : 0.0;
+        STAGE(0.0, v, v, vs1, a1);
+        STAGE(half, v, a1, vs2, a2);
+        STAGE(half, vs2, a2, vs3, a3);
+        STAGE(h, vs3, a3, vs4, a4);
+        for (Py_ssize_t i = 0; i < n; i++) {
+            q[i] = q[i] + sixth * (v[i] + 2.0 * (vs2[i] + vs3[i]) + vs4[i]);
+            v[i] = v[i] + sixth * (a1[i] + 2.0 * (a2[i] + a3[i]) + a4[i]);
+        }
+        if (vmax != NULL)
+            for (Py_ssize_t i = 0; i < n; i++) {
+                double x = v[i] < -vmax[i] ? -vmax[i] : v[i];
+                v[i] = vmax[i] < x ? vmax[i] : x;
+            }
+    }
+#undef STAGE
+    memcpy(qo, q, bytes);
+    memcpy(vo, v, bytes);
+    views_release(&vs);
+    Py_RETURN_NONE;
+fail:
+    views_release(&vs);
+    return NULL;
+}
+
+static PyMethodDef dyn_methods[] = {
+    {"dopri", (PyCFunction)(void (*)(void))dyn_dopri, METH_FASTCALL,
+     "dopri(q, v, tau, h, sub, vlim, fresh, q_out, v_out) -> (code, error)"},
+    {"rk4", (PyCFunction)(void (*)(void))dyn_rk4, METH_FASTCALL,
+     "rk4(q, v, tau, h, steps, vmax, q_out, v_out) -> None"},
+    {NULL},
+};
+
+static PyTypeObject DynType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "trajscale._plant.Dynamics",
+    .tp_basicsize = sizeof(DynObject),
+    .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC,
+    .tp_doc = "Dynamics(aba, model, data, damping, q_buf, v_buf, tau_buf, "
+              "tolerance): the plant's period integrators, compiled "
+              "(trajscale.plant).",
+    .tp_methods = dyn_methods,
+    .tp_init = (initproc)dyn_init,
+    .tp_new = PyType_GenericNew,
+    .tp_dealloc = (destructor)dyn_dealloc,
+    .tp_traverse = (traverseproc)dyn_traverse,
+    .tp_clear = (inquiry)dyn_clear,
+};
+
+static struct PyModuleDef plant_module = {
+    PyModuleDef_HEAD_INIT, "trajscale._plant",
+    "The plant's period integrators, compiled (see trajscale.plant).", -1,
+    NULL,
+};
+
+PyMODINIT_FUNC
+PyInit__plant(void)
+{
+    dp_tables();
+    if (PyType_Ready(&DynType) < 0)
+        return NULL;
+    PyObject *m = PyModule_Create(&plant_module);
+    if (m == NULL)
+        return NULL;
+    Py_INCREF(&DynType);
+    if (PyModule_AddObject(m, "Dynamics", (PyObject *)&DynType) < 0) {
+        Py_DECREF(&DynType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    if (PyModule_AddIntConstant(m, "OK", DP_OK) < 0 ||
+        PyModule_AddIntConstant(m, "SPLIT", DP_SPLIT) < 0 ||
+        PyModule_AddIntConstant(m, "LIMIT", DP_LIMIT) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}
