@@ -5,6 +5,9 @@
   and trajscale runs the pure-Python law (``trajscale.filter.IMPLEMENTATION``
   tells which). It is built without floating-point contraction (no fused
   multiply-add), so that it is bit-for-bit the Python reference.
+* ``trajscale._plant`` (``trajscale/_plant.c``), the plant's Dormand-Prince
+  and RK4 periods compiled, optional in the same way
+  (``trajscale.plant.IMPLEMENTATION``).
 * A wheel carries ``robots/`` and ``configs/`` as ``trajscale/_data/``; an
   editable install reads them from the checkout (``trajscale/_resources.py``).
 """

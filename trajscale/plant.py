@@ -13,18 +13,26 @@ Two integrators (:data:`INTEGRATORS`):
   of at most ``max_step`` [s] (ten steps, 40 ABA calls, per 1 ms period at
   the default 1e-4 s).
 * ``"adaptive"`` (the default): the same solution at a fraction of the
-  calls. Each period is one step of an error-controlled method, halved
-  until its error estimate is below 1e-11 (rad or m, and per second):
-  for a robot of prismatic joints only (constant inertia, no Coriolis
-  terms, constant gravity: the paper's XY robot) the exact solution of the
-  linear dynamics, by a matrix exponential; for any other, the embedded
-  Runge-Kutta pair of Dormand and Prince, 5(4), seven ABA calls a step.
+  calls. For a robot of prismatic joints only (constant inertia, no
+  Coriolis terms, constant gravity: the paper's XY robot) each period is
+  the exact solution of the linear dynamics, by a matrix exponential; for
+  any other, equal steps of the embedded Runge-Kutta pair of Dormand and
+  Prince, 5(4) (six ABA calls a step, one more a period), as few as keep
+  every step's error estimate below 1e-11 (rad or m, and per second). The
+  count is searched from the one the last period's estimate predicts, so
+  a period rarely pays a rejected attempt.
   Where the velocity saturation could act within the period (a joint at its
   limit, or within what the period's accelerations can bring it to) the
   period is integrated by the fixed-step RK4 at ``max_step`` instead, so the
   saturation's semantics are the RK4's exactly. Elsewhere the result stays
   within 1e-9 of the RK4's (``tests/test_plant.py`` checks it on every
   config).
+
+The Dormand-Prince steps and the fixed-step RK4 run in the compiled kernel
+``trajscale._plant`` (``trajscale/_plant.c``, optional, as the filter's)
+where the install built it, around the same ``pinocchio.aba`` calls, and
+in the Python below otherwise (:data:`IMPLEMENTATION` tells which;
+``tests/test_plant_parity.py`` checks the two agree to 1e-12).
 
 :meth:`Plant.measure` returns the state with optional white measurement
 noise (uniform or Gaussian) from a seeded generator.
