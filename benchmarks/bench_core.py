@@ -168,14 +168,14 @@ def time_offline(fn, r, bounds, n) -> float:
 def time_loop(name: str, duration: float, integrator: str) -> float:
     cfg = load_config(configs_dir() / name)
     sc = cfg.build()
-    kp, kv = cfg.gains(sc.robot.n)
     t0 = time.perf_counter()
+    # The config's gains as the config means them (panda_spline's bandwidth
+    # is inertia-weighted: its kp, kv alone make an unstable loop).
     simulate(
         sc.robot,
         sc.path,
         sc.time_law,
-        kp=kp,
-        kv=kv,
+        **sc.gains,
         duration=duration,
         max_step=cfg.simulation.max_step,
         guard=cfg.filter.guard_option,
