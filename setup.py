@@ -10,6 +10,9 @@
   estimator's arithmetic, the jerk filter's local bounds, spline and
   ellipse evaluation; see ``trajscale/_compiled.py``), optional in the same
   way; it includes NumPy's C headers (a build requirement).
+* ``trajscale._plant`` (``trajscale/_plant.c``), the plant's Dormand-Prince
+  and RK4 periods compiled, optional in the same way
+  (``trajscale.plant.IMPLEMENTATION``).
 * A wheel carries ``robots/`` and ``configs/`` as ``trajscale/_data/``; an
   editable install reads them from the checkout (``trajscale/_resources.py``).
 """
@@ -60,6 +63,7 @@ class BuildPy(build_py):
 setup(
     ext_modules=[
         Extension("trajscale._vsf", ["trajscale/_vsf.c"], optional=True),
+        Extension("trajscale._plant", ["trajscale/_plant.c"], optional=True),
         Extension(
             "trajscale._period",
             sorted(
