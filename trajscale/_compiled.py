@@ -1,13 +1,14 @@
 """The compiled kernels, where the install built them (see ``setup.py``).
 
-Two optional C extensions, each transcribing a pure-Python reference that
-stays the definition: ``trajscale._vsf`` (the paper's filter,
-:mod:`trajscale.filter`) and ``trajscale._period`` (the rest of the online
-period: :class:`~trajscale.monitor.MeasurementScreen`,
+Three optional C extensions, each transcribing a pure-Python reference
+that stays the definition: ``trajscale._vsf`` (the paper's filter,
+:mod:`trajscale.filter`), ``trajscale._plant`` (the simulated plant's
+integrators, :mod:`trajscale.plant`) and ``trajscale._period`` (the rest of
+the online period: :class:`~trajscale.monitor.MeasurementScreen`,
 :class:`~trajscale.monitor.TorqueResidual`, the arithmetic of
-:class:`~trajscale.bounds.BoundsEstimator`, the evaluation of splines and
-ellipses). Without a compiler at install, or with :data:`PURE_PYTHON_ENV`
-set, the references run.
+:class:`~trajscale.bounds.BoundsEstimator`, the jerk filter's local bounds,
+the evaluation of splines and ellipses). Without a compiler at install,
+or with :data:`PURE_PYTHON_ENV` set, the references run.
 """
 
 from __future__ import annotations

@@ -48,7 +48,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from operator import mul as _mul
@@ -56,7 +55,7 @@ from operator import mul as _mul
 import numpy as np
 import pinocchio as pin
 
-from .filter import PURE_PYTHON_ENV
+from ._compiled import kernel
 from .robot import Robot
 
 __all__ = [
@@ -80,12 +79,7 @@ INTEGRATORS = {
 #: Error estimate [m or rad, m/s or rad/s] an adaptive step must be below.
 _TOLERANCE = 1e-11
 
-_plant = None
-if os.environ.get(PURE_PYTHON_ENV, "") in ("", "0"):
-    try:
-        from . import _plant
-    except ImportError:  # not built (no compiler at install): pure Python
-        _plant = None
+_plant = kernel("_plant")
 
 #: Which code runs the Dormand-Prince steps and the fixed-step RK4 of a
 #: :class:`Plant`: ``"C"`` (the compiled kernel ``trajscale._plant``, the
