@@ -32,6 +32,7 @@ from trajscale.monitor import (
     PyMeasurementScreen,
     PyTorqueResidual,
     TorqueResidual,
+    all_within,
 )
 from trajscale.path import Ellipse, Segment, Spline
 
@@ -244,6 +245,16 @@ def test_the_limit_monitor_trips_as_its_reference():
         assert mon.tripped(q, v) == mon._tripped_py(q, v)
         tripped += mon.tripped(q, v) >= 0
     assert 0 < tripped < 2000
+    within = 0
+    for _ in range(2000):  # FINISHED's test, against NumPy's
+        a, b, tol = rng.normal(0, 1, 6), rng.normal(0, 1, 6), rng.uniform(0, 6, 6)
+        if rng.random() < 0.05:
+            a[rng.integers(6)] = math.nan
+        for other in (b, None):
+            d = np.abs(a - (0.0 if other is None else other))
+            assert all_within(a, other, tol) == bool(np.all(d <= tol))
+        within += all_within(a, b, tol)
+    assert 0 < within < 2000
 
 
 @compiled
@@ -274,3 +285,43 @@ def test_the_jerk_filters_local_bounds_are_the_reference_bit_for_bit():
             assert a.jerk_bounds(v, acc) == b.jerk_bounds(v, acc)
             checked += math.isfinite(a.jerk_bounds(v, acc)[1])
     assert checked > 0
+
+
+@compiled
+def test_more_joints_than_the_kernels_stack_buffers():
+    """Three Pandas joined (21 joints: the kernels' heap buffers): the screen
+    bit for bit, the estimator to 1e-12, weighted per arm."""
+    from trajscale.robot import combine_robots
+
+    arm = load_robot("panda")
+    robot = combine_robots([arm, arm, arm], ["a", "b", "c"])
+    assert robot.n == 21
+    rng = np.random.default_rng(21)
+    tol = 10.0 * robot.velocity_limit * T + 0.05
+    a, b = MeasurementScreen(robot, T, tol), PyMeasurementScreen(robot, T, tol)
+    for q, v, k in readings(rng, robot.n, 400):
+        assert a.screen(q, v, k) == b.screen(q, v, k)
+        if a.q is not None:
+            np.testing.assert_array_equal(a.q, b.q)
+            np.testing.assert_array_equal(a.q_dot, b.q_dot)
+        assert a.offset == b.offset and a.noise_q.mean == b.noise_q.mean
+    r1, r2 = (
+        TorqueResidual(robot.torque_limit, T),
+        PyTorqueResidual(robot.torque_limit, T),
+    )
+    for _ in range(200):
+        c, m = rng.normal(0, 1, 21), rng.normal(0, 5, 21)
+        assert r1.update(c, m) == r2.update(c, m) and r1.value == r2.value
+    mid = 0.5 * (robot.position_lower + robot.position_upper)
+    pts = mid + 0.3 * rng.uniform(-1.0, 1.0, (4, 21))
+    path = Spline(pts)
+    fast, ref = estimators(robot, path, inertia_weighted=[True] * 7 + [False] * 14)
+    for _ in range(50):
+        x, xd = rng.uniform(0.0, 1.0), rng.uniform(0.0, 1.0)
+        q = path.evaluate(x)[0] + rng.normal(0.0, 0.01, 21)
+        qd = rng.normal(0.0, 0.3, 21)
+        ba, bb = fast.update(x, xd, q, qd), ref.update(x, xd, q, qd)
+        acc = [ba.acc_min, ba.acc_max]
+        close(acc, [bb.acc_min, bb.acc_max], scale=max(np.abs(acc).max(), 1.0))
+        close(fast.b2, ref.b2)
+        close(fast.command(0.3)[0], ref.command(0.3)[0])

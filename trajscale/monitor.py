@@ -56,6 +56,7 @@ __all__ = [
     "PyMeasurementScreen",
     "PyTorqueResidual",
     "TorqueResidual",
+    "all_within",
 ]
 
 _isfinite = math.isfinite
@@ -370,6 +371,17 @@ class PyMeasurementScreen:
             c / n if abs(c / n) > t else 0.0 for c, t in zip(cand, tol, strict=True)
         ]
         return step if any(step) else None
+
+
+def all_within(a, b, tol) -> bool:
+    """Whether ``|a_i - b_i| <= tol_i`` for every joint (``|a_i|``, ``b`` None).
+
+    NaN is not within. Compiled where ``trajscale._period`` is built.
+    """
+    if _period is not None:
+        return _period.all_within(a, b, tol)
+    d = np.abs(np.asarray(a, dtype=float) - (0.0 if b is None else b))
+    return bool(np.all(d <= tol))
 
 
 class PeriodClock:

@@ -49,6 +49,7 @@ from .monitor import (
     MomentumObserver,
     PeriodClock,
     TorqueResidual,
+    all_within,
 )
 from .path import Path
 from .robot import Robot
@@ -256,6 +257,9 @@ class OnlineScaler:
             else np.broadcast_to(np.asarray(start_tolerance, dtype=float), (n,)).copy()
         )
         self.screen = MeasurementScreen(robot, T, self.jump_tolerance)
+        self._v_floor = (
+            0.01 * robot.velocity_limit
+        ).tolist()  # FINISHED's [m/s, rad/s]
         self.limits = LimitMonitor(robot, path, limit_margin)
         self.residual = TorqueResidual(robot.torque_limit, T)
         self.observer = MomentumObserver(robot, T, m.observer) if m.observer else None
@@ -572,14 +576,11 @@ class OnlineScaler:
         elif not (t >= self.time_law.duration and x >= self.path.x_final):
             return False
         v_tol = [
-            max(0.01 * v, 4.0 * s)
-            for v, s in zip(
-                self.robot.velocity_limit, self.screen.noise_v.mean, strict=True
-            )
+            max(f, 4.0 * s)
+            for f, s in zip(self._v_floor, self.screen.noise_v.mean, strict=True)
         ]
-        return bool(
-            np.all(np.abs(kbe.q_path - q) <= self.start_tolerance)
-            and np.all(np.abs(q_dot) <= v_tol)
+        return all_within(kbe.q_path, q, self.start_tolerance) and all_within(
+            q_dot, None, v_tol
         )
 
     def _status(self, flags: int) -> int:

@@ -6,7 +6,7 @@
  *   residual.c  trajscale.monitor.PyTorqueResidual
  *   estimator.c trajscale.bounds.BoundsEstimator's per-period arithmetic
  *   path.c      trajscale.path.Spline.evaluate and Ellipse.evaluate
- *   limits.c    trajscale.monitor.LimitMonitor.tripped
+ *   limits.c    trajscale.monitor.LimitMonitor.tripped and all_within
  *   local.c     trajscale.pathlimits.PyLocalBounds
  *   module.c    the module.
  * Where the reference uses NumPy's matrix product the sums here run in
@@ -153,5 +153,6 @@ extern PyTypeObject LocalType;
 PyObject *spline_evaluate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
 PyObject *ellipse_evaluate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
 PyObject *limit_tripped(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
+PyObject *all_within(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
 
 #endif

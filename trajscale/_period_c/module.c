@@ -9,6 +9,8 @@ static PyMethodDef period_methods[] = {
      "ellipse_evaluate(center, axis_a, axis_b, x) -> (Gamma, Gamma', Gamma'')."},
     {"limit_tripped", (PyCFunction)(void (*)(void))limit_tripped, METH_FASTCALL,
      "limit_tripped(q, q_dot, low, high) -> first joint tripped, or -1."},
+    {"all_within", (PyCFunction)(void (*)(void))all_within, METH_FASTCALL,
+     "all_within(a, b, tol) -> whether |a - b| <= tol everywhere (b None: |a|)."},
     {NULL},
 };
 
