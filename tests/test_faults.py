@@ -187,18 +187,24 @@ def test_start_off_the_path_is_refused_then_approached(panda):
     assert np.abs(plant.q - q_end).max() < 5e-3
 
 
-def test_internal_error_turns_the_torque_off_then_resumes(panda, monkeypatch):
+@pytest.mark.parametrize("period", ["compiled", "python"])
+def test_internal_error_turns_the_torque_off_then_resumes(panda, monkeypatch, period):
+    """A bug inside the period (the time-law raising once, as any call of the
+    period might), in the compiled common period and in the Python one."""
     scaler, plant = panda_case(panda, None)
-    update = scaler.estimator.update
+    if period == "python":
+        scaler._fast = None
+    law = scaler._main.time_law
+    r = law.r
     calls = {"n": 0}
 
-    def failing(*args):
+    def failing(t):
         calls["n"] += 1
-        if calls["n"] == K_FAULT:
+        if calls["n"] == 2 * K_FAULT:  # two calls a period
             raise RuntimeError("a bug")
-        return update(*args)
+        return r(t)
 
-    monkeypatch.setattr(scaler.estimator, "update", failing)
+    monkeypatch.setattr(law, "r", failing)
     rec = fs.run(scaler, plant, 450)
     check_safe_stop(rec, plant, panda.robot, S.INTERNAL_ERROR)
     assert rec.status[K_FAULT] & S.TORQUE_OFF and rec.status[-1] & S.TORQUE_OFF

@@ -325,3 +325,69 @@ def test_more_joints_than_the_kernels_stack_buffers():
         close(acc, [bb.acc_min, bb.acc_max], scale=max(np.abs(acc).max(), 1.0))
         close(fast.b2, ref.b2)
         close(fast.command(0.3)[0], ref.command(0.3)[0])
+
+
+def _replay(name: str, periods: int, faults: bool):
+    """A closed-loop run's readings (with faults injected), and its scaler."""
+    from trajscale import OnlineScaler, Plant, load_config
+    from trajscale._resources import configs_dir
+
+    cfg = load_config(configs_dir() / name)
+    sc = cfg.build()
+
+    def make():
+        return OnlineScaler(
+            sc.robot, sc.path, sc.time_law, **sc.gains, period=cfg.controller.period,
+            guard=cfg.filter.guard_option,
+        )  # fmt: skip
+
+    scaler = make()
+    plant = Plant(sc.robot, sc.path.evaluate(0.0)[0], noise=cfg.simulation.noise)
+    rng = np.random.default_rng(len(name))
+    readings = []
+    for k in range(periods):
+        q, v = plant.measure()
+        if faults and k > 50:
+            roll = rng.random()
+            if roll < 0.02:
+                q = q.copy()
+                q[0] = math.nan
+            elif roll < 0.03:
+                q = q + 0.3  # a jump
+            elif roll < 0.035:
+                v = None  # garbage
+            elif k == 400:
+                plant.q = plant.q + 0.02  # a push
+        readings.append((q, v))
+        cmd = scaler.update(q, v)
+        plant.advance(cmd.tau, cfg.controller.period, brake=False)
+    return make, readings
+
+
+@compiled
+@pytest.mark.parametrize(
+    ("name", "faults"),
+    [("panda_spline.yaml", True), ("paper_xy.yaml", False), ("ur5_line.yaml", True)],
+)
+def test_the_compiled_common_period_is_the_python_one_bit_for_bit(name, faults):
+    """The same readings through OnlineScaler with its compiled common period
+    and without it (``_fast = None``: the Python period with the same
+    kernels): every command equal, field by field, and the end state."""
+    make, readings = _replay(name, 1500, faults)
+    fast, slow = make(), make()
+    assert fast._fast is not None
+    slow._fast = None
+    for i, (q, v) in enumerate(readings):
+        a, b = fast.update(q, v), slow.update(q, v)
+        for field in a.__dataclass_fields__:
+            x, y = getattr(a, field), getattr(b, field)
+            if isinstance(x, np.ndarray):
+                np.testing.assert_array_equal(x, y, err_msg=f"{field} at {i}")
+            else:
+                assert x == y, (field, i, x, y)
+    assert (fast.k, fast.filter.x, fast.filter.x_dot) == (
+        slow.k,
+        slow.filter.x,
+        slow.filter.x_dot,
+    )
+    assert fast.residual.value == slow.residual.value

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ._compiled import period as _period
 from .bounds import BoundsEstimator
 from .command import Command, ScalerStatus
 from .command import _Bits as _F
@@ -280,6 +281,26 @@ class OnlineScaler:
         self._tau_applied = np.zeros(n)
         self._bounds = Bounds(-math.inf, math.inf, 0.0, math.inf)
         self._last: Command | None = None
+        #: The compiled common period, where it applies (second order, the
+        #: filter on, no observer) and trajscale._period is built.
+        self._fast = None
+        if (
+            _period is not None
+            and use_filter
+            and self.jerk_limits is None
+            and self.observer is None
+        ):
+            self._fast = _period.FollowCore()
+            self._fast._setup(
+                self.screen, self.estimator, self.residual, self.filter, self._main,
+                Command, T, time_law.duration, path.x_final,
+                self.limits.low, self.limits.high, self.start_tolerance,
+                np.asarray(self._v_floor), (
+                    _F.SENSOR_OFFSET, _F.TORQUE_SATURATED, _F.INFEASIBLE,
+                    _F.MODEL_MISMATCH, _F.FINISHED,
+                ),
+                _INFEASIBLE,
+            )  # fmt: skip
 
     # ------------------------------------------------------------------ API
 
@@ -367,7 +388,28 @@ class OnlineScaler:
 
     def _update(self, q, q_dot, t) -> Command:
         flags = 0 if t is None else self._clock(t)
-        bad, jump, step = self.screen.screen(q, q_dot, self.k)
+        fast = self._fast
+        if (
+            fast is not None
+            and not flags
+            and self._mode == _TRACK
+            and self._leg is self._main
+            and not self._rejoin
+            and self._start_count >= self.fault_limit
+        ):
+            # The common case compiled (trajscale/_period_c/follow.c): this
+            # method and _follow, in their order, with the same kernels. It
+            # hands back the screen's verdict where the readings are not
+            # clean or a limit trips, and the period goes on here.
+            out = fast.run(self, q, q_dot, self.k)
+            if type(out) is not tuple:
+                self.k += 1
+                self._tau_applied = out.tau
+                self._last = out
+                return out
+            bad, jump, step = out
+        else:
+            bad, jump, step = self.screen.screen(q, q_dot, self.k)
         if bad:
             flags |= _F.BAD_MEASUREMENT
         if jump:

@@ -8,6 +8,7 @@
  *   path.c      trajscale.path.Spline.evaluate and Ellipse.evaluate
  *   limits.c    trajscale.monitor.LimitMonitor.tripped and all_within
  *   local.c     trajscale.pathlimits.PyLocalBounds
+ *   follow.c    trajscale.online.OnlineScaler's common period (kernels.h)
  *   module.c    the module.
  * Where the reference uses NumPy's matrix product the sums here run in
  * index order: equal to it within rounding, not always bit for bit.

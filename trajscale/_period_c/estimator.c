@@ -7,31 +7,9 @@
  * reference's order; _terms_c() is terms(). _command_c(u) is the period's
  * torque from the same terms (OnlineScaler._follow's arithmetic).
  */
-#include "common.h"
+#include "kernels.h"
 
-enum { WEIGHT_NONE = 0, WEIGHT_ALL = 1, WEIGHT_SOME = 2 };
 
-typedef struct {
-    PyObject_HEAD
-    Py_ssize_t n;
-    PyObject *model, *data, *crba, *rnea, *evaluate, *new_bounds;
-    /* The terms of the period (arrays), as the reference's attributes. */
-    PyObject *q_path, *dq_path, *ddq_path, *b1, *b2, *b2_ff, *v_path;
-    int torque_joint, velocity_joint;
-    int weighting;
-    double *kp, *kv, *damping, *tau_max, *vel_max, *acc_lim, *actuator;
-    Py_ssize_t *acc_idx;
-    Py_ssize_t n_acc;
-    char *mask;
-    /* The guard's table (trajscale.guard.VelocityGuard.__call__). */
-    double *gs;
-    Py_ssize_t g_n;
-    double g_inv_dx, g_x_final, period;
-    /* The numbers of the terms, kept for _command_c. */
-    double *c_b1, *c_b2, *c_b2ff, *c_work;
-    int have_terms;
-    double *block;
-} Estimator;
 
 static PyObject **
 estimator_objects(Estimator *e, int *count)
@@ -392,7 +370,13 @@ estimator_update(Estimator *e, PyObject *const *args, Py_ssize_t nargs)
     double x, xd;
     if (!ready(e) || state_args(args, nargs, &x, &xd, "update") < 0)
         return NULL;
-    if (terms(e, x, xd, args[2], args[3]) < 0)
+    return estimator_run(e, x, xd, args[2], args[3]);
+}
+
+PyObject *
+estimator_run(Estimator *e, double x, double xd, PyObject *q, PyObject *q_dot)
+{
+    if (terms(e, x, xd, q, q_dot) < 0)
         return NULL;
     Py_ssize_t n = e->n;
     const double *b1 = e->c_b1, *b2 = e->c_b2;
@@ -493,30 +477,26 @@ estimator_update(Estimator *e, PyObject *const *args, Py_ssize_t nargs)
     return res;
 }
 
-/* _command_c(u) -> (tau_cmd, tau, saturated, correction, model_torque):
- * tau_cmd = b1 u + b2, tau it saturated at the actuator's limit, whether
- * any joint was beyond it, the feedback b2 - b2_ff and tau_cmd less it.
- * A non-finite torque raises FloatingPointError, as OnlineScaler._follow. */
-static PyObject *
-estimator_command(Estimator *e, PyObject *arg)
+/* The period's torque: tau_cmd = b1 u + b2, tau it saturated at the
+ * actuator's limit, whether any joint was beyond it, the feedback b2 - b2_ff
+ * (into correction) and tau_cmd less it (into model). A non-finite torque
+ * is a FloatingPointError, as OnlineScaler._follow's. */
+int
+estimator_torque(Estimator *e, double u, PyObject **tau_cmd, PyObject **tau,
+                 int *saturated, double *c, double *m)
 {
     if (!ready(e))
-        return NULL;
+        return -1;
     if (!e->have_terms) {
         PyErr_SetString(PyExc_RuntimeError, "_command_c before the terms");
-        return NULL;
+        return -1;
     }
-    double u = PyFloat_AsDouble(arg);
-    if (u == -1.0 && PyErr_Occurred())
-        return NULL;
     Py_ssize_t n = e->n;
-    PyObject *tc = vec_zeros(n), *ta = vec_zeros(n), *co = vec_zeros(n);
-    PyObject *mo = vec_zeros(n);
-    if (tc == NULL || ta == NULL || co == NULL || mo == NULL)
+    PyObject *tc = vec_zeros(n), *ta = vec_zeros(n);
+    if (tc == NULL || ta == NULL)
         goto fail;
     double *t = PyArray_DATA((PyArrayObject *)tc), *s = PyArray_DATA((PyArrayObject *)ta);
-    double *c = PyArray_DATA((PyArrayObject *)co), *m = PyArray_DATA((PyArrayObject *)mo);
-    int saturated = 0;
+    int sat = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
         t[i] = e->c_b1[i] * u + e->c_b2[i];
         if (!isfinite(t[i])) {
@@ -530,17 +510,41 @@ estimator_command(Estimator *e, PyObject *arg)
         double a = t[i] > -lim ? t[i] : -lim;
         s[i] = a < lim ? a : lim;
         if (fabs(t[i]) > lim)
-            saturated = 1;
+            sat = 1;
         c[i] = e->c_b2[i] - e->c_b2ff[i];
         m[i] = t[i] - c[i];
     }
-    return Py_BuildValue("(NNONN)", tc, ta, saturated ? Py_True : Py_False, co, mo);
+    *tau_cmd = tc;
+    *tau = ta;
+    *saturated = sat;
+    return 0;
 fail:
     Py_XDECREF(tc);
     Py_XDECREF(ta);
-    Py_XDECREF(co);
-    Py_XDECREF(mo);
-    return NULL;
+    return -1;
+}
+
+/* _command_c(u) -> (tau_cmd, tau, saturated, correction, model_torque). */
+static PyObject *
+estimator_command(Estimator *e, PyObject *arg)
+{
+    if (!ready(e))
+        return NULL;
+    double u = PyFloat_AsDouble(arg);
+    if (u == -1.0 && PyErr_Occurred())
+        return NULL;
+    Py_ssize_t n = e->n;
+    PyObject *co = vec_zeros(n), *mo = vec_zeros(n), *tc = NULL, *ta = NULL;
+    int saturated;
+    if (co == NULL || mo == NULL ||
+        estimator_torque(e, u, &tc, &ta, &saturated,
+                         PyArray_DATA((PyArrayObject *)co),
+                         PyArray_DATA((PyArrayObject *)mo)) < 0) {
+        Py_XDECREF(co);
+        Py_XDECREF(mo);
+        return NULL;
+    }
+    return Py_BuildValue("(NNONN)", tc, ta, saturated ? Py_True : Py_False, co, mo);
 }
 
 /* _set_actuator(limit): the torque limit _command_c saturates at. */

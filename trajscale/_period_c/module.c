@@ -1,6 +1,6 @@
 /* trajscale._period: the online period's kernels (see common.h). */
 #define PERIOD_MODULE_MAIN
-#include "common.h"
+#include "kernels.h"
 
 static PyMethodDef period_methods[] = {
     {"spline_evaluate", (PyCFunction)(void (*)(void))spline_evaluate, METH_FASTCALL,
@@ -25,16 +25,19 @@ PyMODINIT_FUNC
 PyInit__period(void)
 {
     import_array();
-    PyTypeObject *types[] = {&ScreenType, &ResidualType, &EstimatorType, &LocalType};
+    if (follow_intern() < 0)
+        return NULL;
+    PyTypeObject *types[] = {&ScreenType, &ResidualType, &EstimatorType, &LocalType,
+                             &FollowType};
     const char *names[] = {"ScreenCore", "ResidualCore", "EstimatorCore",
-                           "LocalBoundsCore"};
-    for (int i = 0; i < 4; i++)
+                           "LocalBoundsCore", "FollowCore"};
+    for (int i = 0; i < 5; i++)
         if (PyType_Ready(types[i]) < 0)
             return NULL;
     PyObject *m = PyModule_Create(&period_module);
     if (m == NULL)
         return NULL;
-    for (int i = 0; i < 4; i++) {
+    for (int i = 0; i < 5; i++) {
         Py_INCREF(types[i]);
         if (PyModule_AddObject(m, names[i], (PyObject *)types[i]) < 0) {
             Py_DECREF(types[i]);

@@ -4,18 +4,8 @@
  * from it and calls _setup() with the constants of the reference's
  * __init__. update() follows the reference's line for line.
  */
-#include "common.h"
+#include "kernels.h"
 
-typedef struct {
-    PyObject_HEAD
-    Py_ssize_t n;
-    double alpha, noise_gain, tolerance, level;
-    long long persist, above;
-    double *limit, *floor, *value, *model, *last, *before, *work;
-    int have_last, have_before;
-    Noise noise;
-    double *block;
-} Residual;
 
 static void
 residual_dealloc(Residual *r)
@@ -115,6 +105,17 @@ residual_update(Residual *r, PyObject *const *args, Py_ssize_t nargs)
     if (vec_need(args[0], c, n, "correction") < 0 ||
         vec_need(args[1], f, n, "model_torque") < 0)
         goto done;
+    result = PyBool_FromLong(residual_run(r, c, f));
+done:
+    if (c != stackbuf)
+        PyMem_Free(c);
+    return result;
+}
+
+int
+residual_run(Residual *r, const double *c, const double *f)
+{
+    Py_ssize_t n = r->n;
     if (r->have_before) {
         for (Py_ssize_t i = 0; i < n; i++)
             r->work[i] = c[i] - 2.0 * r->last[i] + r->before[i];
@@ -141,11 +142,7 @@ residual_update(Residual *r, PyObject *const *args, Py_ssize_t nargs)
     }
     r->level = level;
     r->above = above ? r->above + 1 : 0;
-    result = PyBool_FromLong(r->above >= r->persist);
-done:
-    if (c != stackbuf)
-        PyMem_Free(c);
-    return result;
+    return r->above >= r->persist;
 }
 
 static PyObject *

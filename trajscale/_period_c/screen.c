@@ -5,34 +5,8 @@
  * constants from the robot and calls _setup(). Every method here follows
  * the reference's, line for line (see its docstrings for the why).
  */
-#include "common.h"
+#include "kernels.h"
 
-typedef struct {
-    PyObject_HEAD
-    Py_ssize_t n;
-    double period, kappa;
-    long long confirm, warmup;
-    double *base, *vmax, *vplaus, *qlo, *qhi;
-    Noise nq, nv;
-    double *offset;
-    int offset_set;
-    PyObject *q, *q_dot; /* float64 arrays, or None */
-    long long position_run, velocity_run;
-    int run_jumped;
-    long long k0;       /* period of q */
-    int have_raw;       /* the last valid readings (raw_q, raw_v, raw_k) */
-    double *raw_q, *raw_v;
-    long long raw_k;
-    int have_cand;      /* a candidate step: its sum and count */
-    double *cand;
-    long long cand_n;
-    int rebase;
-    long long wait;
-    int have_last;      /* ql, vl: q and q_dot as used */
-    double *ql, *vl;
-    double *work;       /* scratch: 6 n */
-    double *block;      /* one allocation for all the arrays */
-} Screen;
 
 static void
 screen_free_arrays(Screen *s)
@@ -242,19 +216,13 @@ noise(Screen *s, const double *ql, const double *vl, long long k)
     s->have_raw = 1;
 }
 
-/* screen(q, q_dot, k) -> (bad, jump, step): the reference's screen(). */
-static PyObject *
-screen_screen(Screen *s, PyObject *const *args, Py_ssize_t nargs)
+/* The reference's screen(): bad, jump and step into the flags given. */
+int
+screen_run(Screen *s, PyObject *q_obj, PyObject *v_obj, long long k, int *bad_out,
+           int *jump_out, int *step_out)
 {
-    if (nargs != 3) {
-        PyErr_SetString(PyExc_TypeError, "screen() takes 3 arguments (q, q_dot, k)");
-        return NULL;
-    }
     if (!ready(s))
-        return NULL;
-    long long k = PyLong_AsLongLong(args[2]);
-    if (k == -1 && PyErr_Occurred())
-        return NULL;
+        return -1;
     Py_ssize_t n = s->n;
     size_t nb = (size_t)n * sizeof(double);
     /* Scratch: readings qr, vr; pred; qc (then q_use); tol/nu; v_use. */
@@ -266,18 +234,20 @@ screen_screen(Screen *s, PyObject *const *args, Py_ssize_t nargs)
     double *heap = NULL;
     if (vuse == NULL) {
         heap = PyMem_Malloc(4 * nb);
-        if (heap == NULL)
-            return PyErr_NoMemory();
+        if (heap == NULL) {
+            PyErr_NoMemory();
+            return -1;
+        }
         vuse = heap;
         nu = heap + n;
         found = heap + 2 * n;
         qc = heap + 3 * n;
     }
-    PyObject *result = NULL;
-    int qok = parse(args[0], qr, n, s->qlo, s->qhi, 0);
+    int rc = -1;
+    int qok = parse(q_obj, qr, n, s->qlo, s->qhi, 0);
     if (qok < 0)
         goto done;
-    int vok = parse(args[1], vr, n, NULL, s->vplaus, 1);
+    int vok = parse(v_obj, vr, n, NULL, s->vplaus, 1);
     if (vok < 0)
         goto done;
     int bad = !qok || !vok;
@@ -394,11 +364,31 @@ screen_screen(Screen *s, PyObject *const *args, Py_ssize_t nargs)
         Py_XSETREF(s->q, qa);
         Py_XSETREF(s->q_dot, va);
     }
-    result = PyTuple_Pack(3, bad ? Py_True : Py_False, jump ? Py_True : Py_False,
-                          step ? Py_True : Py_False);
+    *bad_out = bad;
+    *jump_out = jump;
+    *step_out = step;
+    rc = 0;
 done:
     PyMem_Free(heap);
-    return result;
+    return rc;
+}
+
+/* screen(q, q_dot, k) -> (bad, jump, step). */
+static PyObject *
+screen_screen(Screen *s, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 3) {
+        PyErr_SetString(PyExc_TypeError, "screen() takes 3 arguments (q, q_dot, k)");
+        return NULL;
+    }
+    long long k = PyLong_AsLongLong(args[2]);
+    if (k == -1 && PyErr_Occurred())
+        return NULL;
+    int bad, jump, step;
+    if (screen_run(s, args[0], args[1], k, &bad, &jump, &step) < 0)
+        return NULL;
+    return PyTuple_Pack(3, bad ? Py_True : Py_False, jump ? Py_True : Py_False,
+                        step ? Py_True : Py_False);
 }
 
 static PyObject *
