@@ -1,23 +1,29 @@
 /* The plant's integrators over one control period (trajscale/plant.py),
  * compiled.
  *
- * A transcription of the pure-Python reference in trajscale/plant.py: the
- * Dormand-Prince 5(4) steps of _DormandPrince._run (stage sums, error
- * estimate, _clear_of_limits) and the fixed-step RK4 of _rk4 (its velocity
- * saturation included), in the same order of operations, built without
- * floating-point contraction (setup.py passes -ffp-contract=off). The
- * forward dynamics stay Pinocchio's: pinocchio.aba is called back through
- * the Python C API on three preallocated float64 arrays (q, v, tau - F v)
- * that this module writes in place, so nothing but the call and its result
- * is allocated per stage. The choice of the number of steps per period
- * (_DormandPrince.__call__) stays in Python, shared by both paths.
+ * A transcription of the pure-Python reference in trajscale/plant.py, in
+ * the same order of operations, built without floating-point contraction
+ * (setup.py passes -ffp-contract=off):
  *
- * One type, Dynamics(aba, model, data, damping, q_buf, v_buf, tau_buf,
- * tolerance), with two methods:
- *   dopri(q, v, tau, h, sub, vlim, fresh, q_out, v_out) -> (code, error)
+ * Dynamics(aba, model, data, damping, q_buf, v_buf, tau_buf, tolerance),
+ * the integrators of any robot, calling Pinocchio's forward dynamics back:
+ *   period(q, v, tau, T, steps, sub, vlim, q_out, v_out) -> int
+ *     a whole period of _DormandPrince.__call__ (the search for the step
+ *     count, the steps of _DormandPrince._run: stage sums, error estimate,
+ *     _clear_of_limits; _steps_for);
  *   rk4(q, v, tau, h, steps, vmax, q_out, v_out) -> None
- * Arrays are C-contiguous float64 buffers of n = len(damping) numbers;
- * vlim and vmax may be None (no velocity saturation).
+ *     the fixed-step RK4 of _rk4, its velocity saturation included.
+ * pinocchio.aba is called back through the Python C API on three
+ * preallocated float64 arrays (q, v, tau - F v) that this module writes in
+ * place, so nothing but the call and its result is allocated per stage.
+ *
+ * Linear(m, phi, hinv, a, g, period), the exact period of a robot of
+ * constant inertia (_ExactStep.__call__) where no joint can reach its
+ * velocity limit; its saturated branch stays in Python:
+ *   period(q, v, tau, vlim, q_out, v_out) -> bool
+ *
+ * Arrays are C-contiguous float64 buffers of n numbers (the joints); vlim
+ * and vmax may be None (no velocity saturation).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -264,47 +270,21 @@ views_get(Views *vs, PyObject *obj, Py_ssize_t n, int writable,
     return 0;
 }
 
-/* dopri(q, v, tau, h, sub, vlim, fresh, q_out, v_out) -> (code, error)
- *
- * sub steps of h [s] of Dormand-Prince 5(4) from (q, v) with tau held, as
- * _DormandPrince._run: DP_SPLIT (and that step's error estimate) at the
- * first step whose estimate is above the tolerance, DP_LIMIT where a step
- * is not clear of the velocity limits vlim (None: not checked), else DP_OK
- * with the fifth-order solution in q_out, v_out and the largest estimate.
+/* sub steps of h [s] of Dormand-Prince 5(4) from (q, v) with tau held, as
+ * _DormandPrince._run: DP_SPLIT (and that step's error estimate in *worst)
+ * at the first step whose estimate is above the tolerance, DP_LIMIT where a
+ * step is not clear of the velocity limits vlim (NULL: not checked), else
+ * DP_OK with the fifth-order solution in qo, vo and the largest estimate.
  * fresh false reuses the acceleration at (q, v) of the previous call (the
- * same period, tried again with shorter steps).
+ * same period, tried again with shorter steps). -1 with a Python error set
+ * where pinocchio.aba failed.
  */
-static PyObject *
-dyn_dopri(DynObject *self, PyObject *const *args, Py_ssize_t nargs)
+static int
+dopri_run(DynObject *self, const double *q, const double *v,
+          const double *tau, double h, long sub, const double *vlim,
+          int fresh, double *qo, double *vo, double *worst_out)
 {
-    if (nargs != 9) {
-        PyErr_SetString(PyExc_TypeError,
-                        "dopri(q, v, tau, h, sub, vlim, fresh, q_out, v_out)");
-        return NULL;
-    }
-    if (self->mem == NULL) {
-        PyErr_SetString(PyExc_RuntimeError, "Dynamics not initialised");
-        return NULL;
-    }
-    double h = PyFloat_AsDouble(args[3]);
-    long sub = PyLong_AsLong(args[4]);
-    int fresh = PyObject_IsTrue(args[6]);
-    if (PyErr_Occurred() || fresh < 0)
-        return NULL;
     Py_ssize_t n = self->n, m = 2 * n;
-    Views vs = {.held = 0};
-    double *q, *v, *tau, *vlim, *qo, *vo;
-    if (views_get(&vs, args[0], n, 0, "q", &q) < 0 ||
-        views_get(&vs, args[1], n, 0, "v", &v) < 0 ||
-        views_get(&vs, args[2], n, 0, "tau", &tau) < 0 ||
-        views_get(&vs, args[5], n, 0, "vlim", &vlim) < 0 ||
-        views_get(&vs, args[7], n, 1, "q_out", &qo) < 0 ||
-        views_get(&vs, args[8], n, 1, "v_out", &vo) < 0)
-        goto fail;
-    if (q == NULL || v == NULL || tau == NULL || qo == NULL || vo == NULL) {
-        PyErr_SetString(PyExc_TypeError, "dopri: only vlim may be None");
-        goto fail;
-    }
     double ah[7][7];
     for (int i = 0; i < 7; i++)
         for (int j = 0; j < i; j++)
@@ -313,7 +293,7 @@ dyn_dopri(DynObject *self, PyObject *const *args, Py_ssize_t nargs)
     memcpy(y, q, sizeof(double) * (size_t)n);
     memcpy(y + n, v, sizeof(double) * (size_t)n);
     if (fresh && accel(self, q, v, tau, self->a0) < 0)
-        goto fail;
+        return -1;
     memcpy(k, v, sizeof(double) * (size_t)n);
     memcpy(k + n, self->a0, sizeof(double) * (size_t)n);
     double *yi = self->yi;
@@ -330,7 +310,7 @@ dyn_dopri(DynObject *self, PyObject *const *args, Py_ssize_t nargs)
             double *ki = k + i * m;
             memcpy(ki, yi + n, sizeof(double) * (size_t)n);
             if (accel(self, yi, yi + n, tau, ki + n) < 0)
-                goto fail;
+                return -1;
         }
         double err = 0.0;
         for (Py_ssize_t c = 0; c < m; c++) {
@@ -360,8 +340,89 @@ dyn_dopri(DynObject *self, PyObject *const *args, Py_ssize_t nargs)
         memcpy(qo, y, sizeof(double) * (size_t)n);
         memcpy(vo, y + n, sizeof(double) * (size_t)n);
     }
+    *worst_out = worst;
+    return code;
+}
+
+/* plant.py's _steps_for: steps per period that bring the estimate err of
+ * a step of sub per period to half the tolerance. */
+static long
+steps_for(DynObject *self, long sub, double err)
+{
+    if (!(err > 0.0))
+        return 1;
+    double ratio = err / (0.5 * self->tolerance);
+    if (!(ratio < 1e30)) /* inf or NaN: as many as allowed */
+        return 1L << 30;
+    double c = ceil((double)sub * pow(ratio, 0.2));
+    return c > 1.0 ? (long)c : 1;
+}
+
+/* period(q, v, tau, T, steps, sub, vlim, q_out, v_out) -> int
+ *
+ * _DormandPrince.__call__: one period of T [s] in equal Dormand-Prince
+ * steps, their count searched from sub (the last period's prediction)
+ * below steps (the RK4's count). The new count where the period passed
+ * (the result in q_out, v_out), its negative where it did not (the
+ * velocity saturation could act, or it would take steps steps): the
+ * caller's RK4 then runs.
+ */
+static PyObject *
+dyn_period(DynObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 9) {
+        PyErr_SetString(PyExc_TypeError,
+                        "period(q, v, tau, T, steps, sub, vlim, q_out, v_out)");
+        return NULL;
+    }
+    if (self->mem == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "Dynamics not initialised");
+        return NULL;
+    }
+    double T = PyFloat_AsDouble(args[3]);
+    long steps = PyLong_AsLong(args[4]);
+    long last = PyLong_AsLong(args[5]);
+    if (PyErr_Occurred())
+        return NULL;
+    Py_ssize_t n = self->n;
+    Views vs = {.held = 0};
+    double *q, *v, *tau, *vlim, *qo, *vo;
+    if (views_get(&vs, args[0], n, 0, "q", &q) < 0 ||
+        views_get(&vs, args[1], n, 0, "v", &v) < 0 ||
+        views_get(&vs, args[2], n, 0, "tau", &tau) < 0 ||
+        views_get(&vs, args[6], n, 0, "vlim", &vlim) < 0 ||
+        views_get(&vs, args[7], n, 1, "q_out", &qo) < 0 ||
+        views_get(&vs, args[8], n, 1, "v_out", &vo) < 0)
+        goto fail;
+    if (q == NULL || v == NULL || tau == NULL || qo == NULL || vo == NULL) {
+        PyErr_SetString(PyExc_TypeError, "period: only vlim may be None");
+        goto fail;
+    }
+    long sub = last < steps - 1 ? last : steps - 1, out = -last;
+    if (sub < 1)
+        sub = 1;
+    int fresh = 1;
+    while (sub < steps) {
+        double err;
+        int code =
+            dopri_run(self, q, v, tau, T / (double)sub, sub, vlim, fresh, qo,
+                      vo, &err);
+        fresh = 0;
+        if (code < 0)
+            goto fail;
+        if (code == DP_OK) {
+            long next = steps_for(self, sub, err);
+            out = next < sub ? next : sub;
+            break;
+        }
+        out = -sub;
+        if (code == DP_LIMIT)
+            break;
+        long next = steps_for(self, sub, err);
+        sub = next > sub + 1 ? next : sub + 1;
+    }
     views_release(&vs);
-    return Py_BuildValue("id", code, worst);
+    return PyLong_FromLong(out);
 fail:
     views_release(&vs);
     return NULL;
@@ -454,9 +515,171 @@ fail:
     return NULL;
 }
 
+/* ---------------------------------------------------------------- Linear
+ *
+ * plant.py's _ExactStep.__call__ where no joint can reach its velocity
+ * limit: the exact period of H qddot + F qdot + g = tau (H, g constant) by
+ * the period's map [q1; v1] = M [q; v; tau - g], and the check that the
+ * period is clear of the limits (_clear_of_limits on the velocities and on
+ * the accelerations a0 = H^-1 (tau - g) - H^-1 F v, a1 = Phi a0 at its
+ * ends). Sums run left to right from zero, as Python's sum.
+ *
+ * Linear(m, phi, hinv, a, g, period): m 2n x 3n, phi, hinv, a n x n
+ * (row-major), g n, the map's period [s];
+ *   period(q, v, tau, vlim, q_out, v_out) -> bool
+ * False (q_out, v_out unspecified) where the period is not clear of vlim
+ * (None: not checked): the caller's saturated branch then runs.
+ */
+typedef struct {
+    PyObject_HEAD
+    Py_ssize_t n;
+    double period;
+    double *mem; /* m (2n x 3n), phi, hinv, a (n x n), g, s (3n), a0, a1 */
+    double *m, *phi, *hinv, *a, *g, *s, *a0, *a1;
+} LinObject;
+
+static void
+lin_dealloc(LinObject *self)
+{
+    PyMem_Free(self->mem);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+/* Copy a C-contiguous float64 buffer of count numbers into dst. */
+static int
+copy_in(PyObject *obj, double *dst, Py_ssize_t count, const char *what)
+{
+    Py_buffer view;
+    if (vec(obj, &view, count, 0, what) < 0)
+        return -1;
+    memcpy(dst, view.buf, sizeof(double) * (size_t)count);
+    PyBuffer_Release(&view);
+    return 0;
+}
+
+static int
+lin_init(LinObject *self, PyObject *args, PyObject *kwds)
+{
+    PyObject *m, *phi, *hinv, *a, *g;
+    double period;
+    static char *kwlist[] = {"m", "phi", "hinv", "a", "g", "period", NULL};
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "OOOOOd", kwlist, &m, &phi,
+                                     &hinv, &a, &g, &period))
+        return -1;
+    Py_ssize_t n = PyObject_Length(g);
+    if (n < 1) {
+        if (!PyErr_Occurred())
+            PyErr_SetString(PyExc_ValueError,
+                            "trajscale._plant: g must have one number per joint");
+        return -1;
+    }
+    PyMem_Free(self->mem);
+    self->mem = PyMem_Malloc(sizeof(double) * (size_t)(9 * n * n + 6 * n));
+    if (self->mem == NULL) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    self->n = n;
+    self->period = period;
+    self->m = self->mem;
+    self->phi = self->m + 6 * n * n;
+    self->hinv = self->phi + n * n;
+    self->a = self->hinv + n * n;
+    self->g = self->a + n * n;
+    self->s = self->g + n;
+    self->a0 = self->s + 3 * n;
+    self->a1 = self->a0 + n;
+    if (copy_in(m, self->m, 6 * n * n, "m") < 0 ||
+        copy_in(phi, self->phi, n * n, "phi") < 0 ||
+        copy_in(hinv, self->hinv, n * n, "hinv") < 0 ||
+        copy_in(a, self->a, n * n, "a") < 0 || copy_in(g, self->g, n, "g") < 0)
+        return -1;
+    return 0;
+}
+
+/* sum_j row[j] x[j], left to right from zero. */
+static double
+dot(const double *row, const double *x, Py_ssize_t count)
+{
+    double acc = 0.0;
+    for (Py_ssize_t j = 0; j < count; j++)
+        acc += row[j] * x[j];
+    return acc;
+}
+
+static PyObject *
+lin_period(LinObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 6) {
+        PyErr_SetString(PyExc_TypeError,
+                        "period(q, v, tau, vlim, q_out, v_out)");
+        return NULL;
+    }
+    if (self->mem == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "Linear not initialised");
+        return NULL;
+    }
+    Py_ssize_t n = self->n, w = 3 * n;
+    Views vs = {.held = 0};
+    double *q, *v, *tau, *vlim, *qo, *vo;
+    if (views_get(&vs, args[0], n, 0, "q", &q) < 0 ||
+        views_get(&vs, args[1], n, 0, "v", &v) < 0 ||
+        views_get(&vs, args[2], n, 0, "tau", &tau) < 0 ||
+        views_get(&vs, args[3], n, 0, "vlim", &vlim) < 0 ||
+        views_get(&vs, args[4], n, 1, "q_out", &qo) < 0 ||
+        views_get(&vs, args[5], n, 1, "v_out", &vo) < 0) {
+        views_release(&vs);
+        return NULL;
+    }
+    if (q == NULL || v == NULL || tau == NULL || qo == NULL || vo == NULL) {
+        views_release(&vs);
+        PyErr_SetString(PyExc_TypeError, "period: only vlim may be None");
+        return NULL;
+    }
+    double *s = self->s, *f = s + 2 * n, *a0 = self->a0, *a1 = self->a1;
+    size_t bytes = sizeof(double) * (size_t)n;
+    memcpy(s, q, bytes);
+    memcpy(s + n, v, bytes);
+    for (Py_ssize_t i = 0; i < n; i++)
+        f[i] = tau[i] - self->g[i];
+    int clear = 1;
+    for (Py_ssize_t r = 0; r < n; r++) {
+        qo[r] = dot(self->m + r * w, s, w);
+        vo[r] = dot(self->m + (n + r) * w, s, w);
+    }
+    if (vlim != NULL) {
+        for (Py_ssize_t r = 0; r < n; r++)
+            a0[r] = dot(self->hinv + r * n, f, n) - dot(self->a + r * n, v, n);
+        for (Py_ssize_t r = 0; r < n; r++)
+            a1[r] = dot(self->phi + r * n, a0, n);
+        clear = clear_of_limits(v, vo, a0, a1, self->period, vlim, n);
+    }
+    views_release(&vs);
+    return PyBool_FromLong(clear);
+}
+
+static PyMethodDef lin_methods[] = {
+    {"period", (PyCFunction)(void (*)(void))lin_period, METH_FASTCALL,
+     "period(q, v, tau, vlim, q_out, v_out) -> bool"},
+    {NULL},
+};
+
+static PyTypeObject LinType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "trajscale._plant.Linear",
+    .tp_basicsize = sizeof(LinObject),
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "Linear(m, phi, hinv, a, g, period): the exact period of a "
+              "constant-inertia plant clear of its velocity limits, compiled "
+              "(trajscale.plant._ExactStep).",
+    .tp_methods = lin_methods,
+    .tp_init = (initproc)lin_init,
+    .tp_new = PyType_GenericNew,
+    .tp_dealloc = (destructor)lin_dealloc,
+};
+
 static PyMethodDef dyn_methods[] = {
-    {"dopri", (PyCFunction)(void (*)(void))dyn_dopri, METH_FASTCALL,
-     "dopri(q, v, tau, h, sub, vlim, fresh, q_out, v_out) -> (code, error)"},
+    {"period", (PyCFunction)(void (*)(void))dyn_period, METH_FASTCALL,
+     "period(q, v, tau, T, steps, sub, vlim, q_out, v_out) -> int"},
     {"rk4", (PyCFunction)(void (*)(void))dyn_rk4, METH_FASTCALL,
      "rk4(q, v, tau, h, steps, vmax, q_out, v_out) -> None"},
     {NULL},
@@ -487,7 +710,7 @@ PyMODINIT_FUNC
 PyInit__plant(void)
 {
     dp_tables();
-    if (PyType_Ready(&DynType) < 0)
+    if (PyType_Ready(&DynType) < 0 || PyType_Ready(&LinType) < 0)
         return NULL;
     PyObject *m = PyModule_Create(&plant_module);
     if (m == NULL)
@@ -495,6 +718,12 @@ PyInit__plant(void)
     Py_INCREF(&DynType);
     if (PyModule_AddObject(m, "Dynamics", (PyObject *)&DynType) < 0) {
         Py_DECREF(&DynType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    Py_INCREF(&LinType);
+    if (PyModule_AddObject(m, "Linear", (PyObject *)&LinType) < 0) {
+        Py_DECREF(&LinType);
         Py_DECREF(m);
         return NULL;
     }

@@ -304,19 +304,21 @@ class Plant:
         self.integrator = integrator
         #: Periods the adaptive integrator left to the fixed-step RK4.
         self.rk4_periods = 0
-        self._step = None  # the adaptive one-period step, (q, v, tau, T) -> ...
+        self._step = None  # the adaptive one-period step, (q, v, tau, T, steps)
         if integrator == "adaptive":
+            vmax = robot.velocity_limit if velocity_saturation else None
             if _constant_inertia(self._model):
-                self._step = _ExactStep(self._model, self._data, robot.damping)
+                self._step = _ExactStep(
+                    self._model,
+                    self._data,
+                    robot.damping,
+                    vmax,
+                    compiled=self._kernel is not None,
+                )
             else:
                 self._step = _DormandPrince(
-                    self._model, self._data, robot.damping, self._kernel
+                    self._model, self._data, robot.damping, vmax, self._kernel
                 )
-            self._vlim = (
-                (robot.velocity_limit * (1.0 - 1e-9)).tolist()
-                if velocity_saturation
-                else None
-            )
 
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
         """Measured ``(q, q_dot)``: the true state plus noise, if any."""
@@ -351,10 +353,7 @@ class Plant:
             return
         steps = max(1, math.ceil(duration / self.max_step - 1e-9))
         if self._step is not None:
-            tau_a = np.asarray(tau, dtype=float)
-            out = self._step(
-                self.q, self.q_dot, tau_a, duration, steps, self._vlim, self._vmax
-            )
+            out = self._step(self.q, self.q_dot, tau, duration, steps)
             if out is not None:
                 self.q, self.q_dot = out
                 self.t += duration
@@ -535,9 +534,16 @@ class _ExactStep:
     integrals: the top row of the exponential of
     ``[[-A, I, 0], [0, 0, I], [0, 0, 0]] t`` (Van Loan), computed once per
     period length.
+
+    ``vmax``: the velocity limits [m/s or rad/s] (``None``: no
+    saturation). ``compiled``: run the period clear of the limits in the
+    kernel (``trajscale._plant.Linear``, one per period length); the
+    saturated branch is this class's Python either way.
     """
 
-    def __init__(self, model, data, damping: np.ndarray) -> None:
+    def __init__(
+        self, model, data, damping: np.ndarray, vmax=None, *, compiled=False
+    ) -> None:
         n = model.nv
         q, zero = pin.neutral(model), np.zeros(n)
         mass = pin.crba(model, data, q)
@@ -551,34 +557,46 @@ class _ExactStep:
             self._a.tolist(),
         )
         self._n = n
+        self._vmax = None if vmax is None else np.asarray(vmax, dtype=float).tolist()
+        # The limit less 1e-9 of it, for _clear_of_limits (a list and an array).
+        self._vlim_a = None if vmax is None else np.asarray(vmax) * (1.0 - 1e-9)
+        self._vlim = None if vmax is None else self._vlim_a.tolist()
         self._maps: dict[tuple, tuple[list, list, list]] = {}
+        #: The kernel's period per period length, or None (Python only).
+        self._cores: dict[float, object] | None = {} if compiled else None
 
-    def _map(self, T: float, held: tuple[int, ...] = ()):
-        """Rows of ``[q1; v1] = M [q0; v0; tau - g]`` and of ``Phi``, as lists.
+    def _matrices(self, T: float, held: tuple[int, ...] = ()):
+        """``M`` of ``[q1; v1] = M [q0; v0; tau - g]`` and ``Phi``, arrays.
 
         ``held``: joints whose acceleration is zeroed (the velocity
         saturation's), ``v' = P (c - A v)`` with ``P`` the identity less them.
         """
+        n, eye = self._n, np.eye(self._n)
+        a, hinv = self._a, self._hinv
+        if held:
+            free = np.ones(n)
+            free[list(held)] = 0.0
+            a, hinv = a * free[:, None], hinv * free[:, None]
+        big = np.zeros((3 * n, 3 * n))
+        big[:n, :n] = -a * T
+        big[:n, n : 2 * n] = eye * T
+        big[n : 2 * n, 2 * n :] = eye * T
+        e = _expm(big)
+        phi, psi1, psi2 = e[:n, :n], e[:n, n : 2 * n], e[:n, 2 * n :]
+        m = np.zeros((2 * n, 3 * n))
+        m[:n, :n] = eye
+        m[:n, n : 2 * n] = psi1
+        m[:n, 2 * n :] = psi2 @ hinv
+        m[n:, n : 2 * n] = phi
+        m[n:, 2 * n :] = psi1 @ hinv
+        return m, np.ascontiguousarray(phi)
+
+    def _map(self, T: float, held: tuple[int, ...] = ()):
+        """Rows of ``M`` (those of ``q1``, those of ``v1``) and of ``Phi``, lists."""
         maps = self._maps.get((T, held))
         if maps is None:
-            n, eye = self._n, np.eye(self._n)
-            a, hinv = self._a, self._hinv
-            if held:
-                free = np.ones(n)
-                free[list(held)] = 0.0
-                a, hinv = a * free[:, None], hinv * free[:, None]
-            big = np.zeros((3 * n, 3 * n))
-            big[:n, :n] = -a * T
-            big[:n, n : 2 * n] = eye * T
-            big[n : 2 * n, 2 * n :] = eye * T
-            e = _expm(big)
-            phi, psi1, psi2 = e[:n, :n], e[:n, n : 2 * n], e[:n, 2 * n :]
-            m = np.zeros((2 * n, 3 * n))
-            m[:n, :n] = eye
-            m[:n, n : 2 * n] = psi1
-            m[:n, 2 * n :] = psi2 @ hinv
-            m[n:, n : 2 * n] = phi
-            m[n:, 2 * n :] = psi1 @ hinv
+            m, phi = self._matrices(T, held)
+            n = self._n
             maps = (m[:n].tolist(), m[n:].tolist(), phi.tolist())
             self._maps[(T, held)] = maps
         return maps
@@ -590,20 +608,44 @@ class _ExactStep:
             for h, a in zip(self._hinv_l, self._a_l, strict=True)
         ]
 
-    def __call__(self, q, v, tau, T, steps, vlim, vmax):
+    def __call__(self, q, v, tau, T, steps):
+        """``(q1, v1)`` [joint units, per second] at the end of a period of ``T`` [s].
+
+        ``steps``: the fixed-step RK4's count, whose grid the saturated
+        branch follows; ``None`` where that branch leaves the period to
+        the RK4 itself.
+        """
+        if self._cores is not None:
+            core = self._cores.get(T)
+            if core is None:
+                m, phi = self._matrices(T)
+                core = self._cores[T] = _plant.Linear(
+                    m, phi, self._hinv, self._a, self._g, T
+                )
+            q1, v1 = np.empty(self._n), np.empty(self._n)
+            try:
+                clear = core.period(q, v, tau, self._vlim_a, q1, v1)
+            except (TypeError, ValueError, BufferError):  # not float64 arrays
+                q, v, tau = _floats(q, v, tau)
+                clear = core.period(q, v, tau, self._vlim_a, q1, v1)
+            if clear:
+                return q1, v1
+            f = [a - b for a, b in zip(tau.tolist(), self._gl, strict=True)]
+            return self._saturated(q.tolist(), v.tolist(), f, T, steps, self._vmax)
         # Python floats: for the few joints of such robots a tenth of the
         # cost of the NumPy products.
         rows_q, rows_v, phi = self._map(T)
-        vl = v.tolist()
-        f = [a - b for a, b in zip(tau.tolist(), self._gl, strict=True)]
-        s = q.tolist() + vl + f
+        vl = np.asarray(v, dtype=float).tolist()
+        tau = np.asarray(tau, dtype=float).tolist()
+        f = [a - b for a, b in zip(tau, self._gl, strict=True)]
+        s = np.asarray(q, dtype=float).tolist() + vl + f
         q1 = [sum(map(_mul, row, s)) for row in rows_q]
         v1 = [sum(map(_mul, row, s)) for row in rows_v]
-        if vlim is not None:
+        if self._vlim is not None:
             a0 = self._accel(f, vl)
             a1 = [sum(map(_mul, row, a0)) for row in phi]
-            if not _clear_of_limits(vl, v1, a0, a1, T, vlim):
-                return self._saturated(q.tolist(), vl, f, T, steps, vmax)
+            if not _clear_of_limits(vl, v1, a0, a1, T, self._vlim):
+                return self._saturated(s[: self._n], vl, f, T, steps, self._vmax)
         return np.array(q1), np.array(v1)
 
     def _held_period(self, q, v, f, T, vmax):
@@ -720,7 +762,7 @@ class _DormandPrince:
     whatever count passes, so the error bound holds either way.
     """
 
-    def __init__(self, model, data, damping: np.ndarray, kernel=None) -> None:
+    def __init__(self, model, data, damping: np.ndarray, vmax=None, kernel=None):
         self._model, self._data = model, data
         self._damping = np.asarray(damping, dtype=float)
         self._n = n = model.nv
@@ -728,23 +770,30 @@ class _DormandPrince:
         self._a0 = np.empty(n)  # the acceleration at the period's start
         self._rows: dict[float, list[np.ndarray]] = {}
         self._kernel = kernel  # trajscale._plant.Dynamics, or None
-        self._vlim_list, self._vlim = None, None  # the last vlim, as an array
+        # The velocity limits less 1e-9 of them (None: no saturation), as
+        # the kernel reads them and as the Python does.
+        self._vlim = None if vmax is None else np.asarray(vmax) * (1.0 - 1e-9)
+        self._vlim_l = None if vmax is None else self._vlim.tolist()
         #: The step count to try first on the next period.
         self.sub = 1
 
-    def __call__(self, q, v, tau, T, steps, vlim, vmax):
-        if vlim is not self._vlim_list:
-            self._vlim_list = vlim
-            self._vlim = None if vlim is None else np.array(vlim, dtype=float)
-        if self._kernel is not None:
-            q = np.ascontiguousarray(q, dtype=float)
-            v = np.ascontiguousarray(v, dtype=float)
-            tau = np.ascontiguousarray(tau, dtype=float)
+    def __call__(self, q, v, tau, T, steps):
+        """``(q1, v1)`` [joint units, per second] at the end of a period of
+        ``T`` [s], or ``None`` (``steps``: the RK4's count)."""
         n = self._n
         q1, v1 = np.empty(n), np.empty(n)
+        if self._kernel is not None:
+            args = (T, steps, self.sub, self._vlim, q1, v1)
+            try:
+                sub = self._kernel.period(q, v, tau, *args)
+            except (TypeError, ValueError, BufferError):  # not float64 arrays
+                sub = self._kernel.period(*_floats(q, v, tau), *args)
+            self.sub = abs(sub)
+            return (q1, v1) if sub > 0 else None
+        q, v, tau = _floats(q, v, tau)
         sub, fresh = max(1, min(self.sub, steps - 1)), True
         while sub < steps:
-            code, err = self._run(q, v, tau, T / sub, sub, vlim, fresh, q1, v1)
+            code, err = self._run(q, v, tau, T / sub, sub, fresh, q1, v1)
             fresh = False
             if code == _OK:
                 self.sub = min(sub, _steps_for(sub, err))
@@ -755,7 +804,7 @@ class _DormandPrince:
             sub = max(sub + 1, _steps_for(sub, err))
         return None
 
-    def _run(self, q, v, tau, h, sub, vlim, fresh, q_out, v_out):
+    def _run(self, q, v, tau, h, sub, fresh, q_out, v_out):
         """``sub`` steps of ``h`` [s]: ``(code, error estimate)``.
 
         ``_OK`` (the result in ``q_out``, ``v_out``; the largest estimate),
@@ -763,10 +812,6 @@ class _DormandPrince:
         ``_LIMIT`` (a step not clear of the velocity limits). ``fresh``
         false: the acceleration at ``(q, v)`` is the last call's.
         """
-        if self._kernel is not None:
-            return self._kernel.dopri(
-                q, v, tau, h, sub, self._vlim, fresh, q_out, v_out
-            )
         n, k = self._n, self._k
         aba, model, data, damping = pin.aba, self._model, self._data, self._damping
         a_rows = self._rows.get(h)
@@ -789,9 +834,9 @@ class _DormandPrince:
                 return _SPLIT, err
             if err > worst or err != err:  # NaN propagates, as the kernel's
                 worst = err
-            if vlim is not None and not _clear_of_limits(
+            if self._vlim_l is not None and not _clear_of_limits(
                 y[n:].tolist(), yi[n:].tolist(), k[0, n:].tolist(), k[6, n:].tolist(),
-                h, vlim,
+                h, self._vlim_l,
             ):  # fmt: skip
                 return _LIMIT, worst
             y = yi
@@ -799,6 +844,11 @@ class _DormandPrince:
         q_out[:] = y[:n]
         v_out[:] = y[n:]
         return _OK, worst
+
+
+def _floats(*arrays) -> list[np.ndarray]:
+    """Each of ``arrays`` as a C-contiguous float64 array (the kernels' input)."""
+    return [np.ascontiguousarray(a, dtype=float) for a in arrays]
 
 
 def _steps_for(sub: int, err: float) -> int:
