@@ -187,6 +187,34 @@ def test_path_errors_match_an_independent_computation(noisy):
     assert m["e_max_measured_component"] > 3 * m["e_max_component"]
 
 
+def test_tool_error_matches_an_independent_computation():
+    """``e_tool_max`` of a run of two arms (two tool frames), recomputed
+    sample by sample from fresh frame placements."""
+    import pinocchio as pin
+
+    from trajscale.scaling import run_config
+
+    cfg = load_config(configs_dir() / "two_pandas.yaml")
+    sc = cfg.build()
+    res = run_config(cfg, sc, duration=0.2)
+    model = sc.robot.model
+    frames = [sc.robot.frame_id(f) for f in sc.robot.tool_frames]
+    assert len(frames) == 2
+
+    def placement(q, f):
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, q)
+        return np.array(data.oMf[f].translation)
+
+    worst = 0.0
+    for q_d, q in zip(res.q_d, res.q, strict=True):
+        for f in frames:
+            d = placement(q_d, f) - placement(q, f)
+            worst = max(worst, float(np.sqrt(d @ d)))
+    assert worst > 0.0
+    assert res.metrics["e_tool_max"] == pytest.approx(worst, rel=1e-12)
+
+
 def test_recorded_measurement_is_what_the_scaler_was_fed(noisy):
     """A fresh scaler fed the recorded ``q_meas``, ``q_dot_meas`` gives the
     run's commands exactly; the recorded noise is the config's (uniform,

@@ -255,11 +255,17 @@ def simulate(
     n = robot.n
     scalars = np.empty((n_steps, 12))
     vectors = np.empty((8, n_steps, n))
+    # The rows of each series (indexing a row of a 2-D array costs a
+    # quarter of indexing the 3-D one).
+    q_rec, q_dot_rec, q_d_rec, q_dot_d_rec, tau_cmd_rec, tau_rec, qm_rec, vm_rec = (
+        vectors
+    )
+    measure, update, advance = plant.measure, scaler.update, plant.advance
     every = max(1, n_steps // 100)
     start = time.perf_counter()
     for k in range(n_steps):
-        q_meas, q_dot_meas = plant.measure()
-        cmd = scaler.update(q_meas, q_dot_meas)
+        q_meas, q_dot_meas = measure()
+        cmd = update(q_meas, q_dot_meas)
         b = cmd.bounds
         scalars[k] = (
             k * period,
@@ -275,16 +281,16 @@ def simulate(
             scaler.residual.level,
             cmd.x_dddot,
         )
-        vectors[0, k] = plant.q
-        vectors[1, k] = plant.q_dot
-        vectors[2, k] = cmd.q_d
-        vectors[3, k] = cmd.q_dot_d
-        vectors[4, k] = cmd.tau_cmd
-        vectors[5, k] = cmd.tau
-        vectors[6, k] = q_meas
-        vectors[7, k] = q_dot_meas
+        q_rec[k] = plant.q
+        q_dot_rec[k] = plant.q_dot
+        q_d_rec[k] = cmd.q_d
+        q_dot_d_rec[k] = cmd.q_dot_d
+        tau_cmd_rec[k] = cmd.tau_cmd
+        tau_rec[k] = cmd.tau
+        qm_rec[k] = q_meas
+        vm_rec[k] = q_dot_meas
         # The brakes hold the arm when the scaler turns the torque off.
-        plant.advance(cmd.tau, period, brake=bool(cmd.status & _TORQUE_OFF))
+        advance(cmd.tau, period, brake=bool(cmd.status & _TORQUE_OFF))
         if progress is not None and k % every == 0:
             progress(k / n_steps)
     wall = time.perf_counter() - start
@@ -453,15 +459,20 @@ def _tool_error(robot: Robot, q_d: np.ndarray, q: np.ndarray) -> float | None:
         return None
     model, data = robot.model, robot.new_data()
     frames = [robot.frame_id(f) for f in robot.tool_frames]
-    fk, place, oMf = pin.forwardKinematics, pin.updateFramePlacement, data.oMf
+    fk, place = pin.forwardKinematics, pin.updateFramePlacement
+    # Pinocchio hands out references into data.oMf: each of these reads
+    # the translation its frame's last update left (a third of the cost of
+    # fetching the placement again for each sample).
+    where = [data.oMf[f].translation for f in frames]
 
     def positions(qs: np.ndarray) -> np.ndarray:  # (samples, frames, 3) [m]
         out = np.empty((len(qs), len(frames), 3))
         for k, q_k in enumerate(qs):
             fk(model, data, q_k)
+            row = out[k]
             for j, f in enumerate(frames):
                 place(model, data, f)
-                out[k, j] = oMf[f].translation
+                row[j] = where[j]
         return out
 
     d = positions(q_d) - positions(q)
