@@ -13,6 +13,7 @@ checks the pure-Python fallback (``TRAJSCALE_PURE_PYTHON=1``).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -176,3 +177,87 @@ def test_the_pure_python_fallback_runs_on_its_own():
     plant = Plant(load_robot("ur5"), np.full(6, 0.3), np.full(6, 0.2))
     plant.advance(np.array([5.0, -60.0, -20.0, 1.0, 1.0, 0.5]), 1e-3)
     assert close(np.r_[plant.q, plant.q_dot], theirs)
+
+
+def coupled_prismatic():
+    """Two prismatic joints whose axes are not orthogonal, the second out
+    of the horizontal plane, with friction: a mass matrix, a friction map
+    and a gravity term that couple the joints (the XY robot's are
+    diagonal)."""
+    xy = load_robot("prismatic_xy")
+    model = pin.Model()
+    box = pin.Inertia.FromBox
+    j1 = model.addJoint(0, pin.JointModelPX(), pin.SE3.Identity(), "a")
+    model.appendBodyToJoint(j1, box(5.0, 0.2, 0.2, 0.2), pin.SE3.Identity())
+    axis = np.array([0.6, 0.48, 0.64])
+    j2 = model.addJoint(
+        j1, pin.JointModelPrismaticUnaligned(axis), pin.SE3.Identity(), "b"
+    )
+    model.appendBodyToJoint(j2, box(2.0, 0.1, 0.1, 0.1), pin.SE3.Identity())
+    damping = np.array([2.0, 3.0])
+    model.damping = damping
+    return dataclasses.replace(xy, model=model, damping=damping)
+
+
+@pytest.mark.parametrize("name", ["prismatic_xy", "coupled"])
+def test_compiled_and_python_exact_periods_agree(monkeypatch, name):
+    """The exact period of constant-inertia robots, compiled and in Python,
+    from the same states: pushed into the velocity limits, held there,
+    pulled back, then random forces and random states at the limits. The
+    states agree to 1e-12 relative, and the periods left to the RK4 are
+    the same ones; the saturation's holds, clips and releases all act."""
+    robot = coupled_prismatic() if name == "coupled" else load_robot(name)
+    fast, slow = pair(monkeypatch, robot)
+    assert type(slow._step).__name__ == "_ExactStep" and slow._step._core is None
+    assert PURE or fast._step._core is not None
+    vmax, tmax = robot.velocity_limit, robot.torque_limit
+    data = robot.model.createData()
+    rng = np.random.default_rng(7)
+    at_limit = released = 0
+    for k in range(900):
+        if k < 400:
+            tau = np.array([1.0, 1.0 if k % 200 < 150 else -1.0]) * tmax
+        else:
+            tau = rng.uniform(-1.0, 1.0, 2) * tmax
+        if k >= 600 and k % 4 == 0:  # a random state, some joints at a limit
+            slow.q = rng.uniform(-0.5, 0.5, 2)
+            pick = rng.random(2) < 0.6
+            slow.q_dot = np.where(pick, rng.choice([-1.0, 1.0], 2) * vmax, 0.3 * vmax)
+            if k % 8 == 0:  # about balanced: holds that change within a step
+                zero = np.zeros(2)
+                g = pin.rnea(robot.model, data, slow.q, zero, zero)
+                mass = pin.crba(robot.model, data, slow.q)
+                mass = np.triu(mass) + np.triu(mass, 1).T
+                # Barely pushed at the limits, pulled hard elsewhere.
+                tiny = rng.uniform(-1.0, 1.0, 2) * 10.0 ** rng.uniform(-7.0, -3.0)
+                eps = np.where(pick, tiny, rng.uniform(-5.0, 5.0, 2))
+                tau = g + robot.damping * slow.q_dot + mass @ eps
+        held = np.abs(slow.q_dot) >= vmax
+        fast.q, fast.q_dot = slow.q.copy(), slow.q_dot.copy()
+        fast.advance(tau, 1e-3)
+        slow.advance(tau, 1e-3)
+        assert close(fast.q, slow.q) and close(fast.q_dot, slow.q_dot), k
+        assert fast.rk4_periods == slow.rk4_periods, k
+        at_limit += int(np.any(np.abs(slow.q_dot) == vmax))
+        released += int(np.any(held & (np.abs(slow.q_dot) < vmax)))
+    assert at_limit > 100 and released > 10
+    # Holds that change sign within a step leave the period to the RK4
+    # (the XY robot's joints are not coupled: there they never do).
+    assert (slow.rk4_periods > 0) == (name == "coupled")
+
+
+def test_compiled_and_python_exact_periods_agree_without_saturation(monkeypatch):
+    robot = coupled_prismatic()
+    fast = Plant(robot, np.zeros(2), velocity_saturation=False)
+    with monkeypatch.context() as m:
+        m.setattr(plant_module, "_plant", None)
+        slow = Plant(robot, np.zeros(2), velocity_saturation=False)
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        tau = rng.uniform(-1.0, 1.0, 2) * robot.torque_limit
+        fast.advance(tau, 1e-3)
+        slow.advance(tau, 1e-3)
+    assert close(fast.q, slow.q) and close(fast.q_dot, slow.q_dot)
+    # Past the limits: nothing held or clipped.
+    assert np.any(np.abs(slow.q_dot) > robot.velocity_limit)
+    assert fast.rk4_periods == slow.rk4_periods == 0

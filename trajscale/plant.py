@@ -536,9 +536,9 @@ class _ExactStep:
     period length.
 
     ``vmax``: the velocity limits [m/s or rad/s] (``None``: no
-    saturation). ``compiled``: run the period clear of the limits in the
-    kernel (``trajscale._plant.Linear``, one per period length); the
-    saturated branch is this class's Python either way.
+    saturation). ``compiled``: run the periods, the saturated branch
+    included, in the kernel (``trajscale._plant.Linear``, the same
+    arithmetic; the maps stay this class's :meth:`_matrices`).
     """
 
     def __init__(
@@ -557,13 +557,18 @@ class _ExactStep:
             self._a.tolist(),
         )
         self._n = n
-        self._vmax = None if vmax is None else np.asarray(vmax, dtype=float).tolist()
-        # The limit less 1e-9 of it, for _clear_of_limits (a list and an array).
-        self._vlim_a = None if vmax is None else np.asarray(vmax) * (1.0 - 1e-9)
-        self._vlim = None if vmax is None else self._vlim_a.tolist()
+        vmax = None if vmax is None else np.array(vmax, dtype=float)
+        self._vmax = None if vmax is None else vmax.tolist()
+        # The limit less 1e-9 of it, for _clear_of_limits.
+        self._vlim = None if vmax is None else (vmax * (1.0 - 1e-9)).tolist()
         self._maps: dict[tuple, tuple[list, list, list]] = {}
-        #: The kernel's period per period length, or None (Python only).
-        self._cores: dict[float, object] | None = {} if compiled else None
+        #: The compiled period (it asks _matrices for the maps it needs and
+        #: keeps them), or None (Python only).
+        self._core = (
+            _plant.Linear(self._hinv, self._a, self._g, vmax, self._matrices)
+            if compiled
+            else None
+        )
 
     def _matrices(self, T: float, held: tuple[int, ...] = ()):
         """``M`` of ``[q1; v1] = M [q0; v0; tau - g]`` and ``Phi``, arrays.
@@ -615,23 +620,13 @@ class _ExactStep:
         branch follows; ``None`` where that branch leaves the period to
         the RK4 itself.
         """
-        if self._cores is not None:
-            core = self._cores.get(T)
-            if core is None:
-                m, phi = self._matrices(T)
-                core = self._cores[T] = _plant.Linear(
-                    m, phi, self._hinv, self._a, self._g, T
-                )
+        if self._core is not None:
             q1, v1 = np.empty(self._n), np.empty(self._n)
             try:
-                clear = core.period(q, v, tau, self._vlim_a, q1, v1)
+                done = self._core.period(q, v, tau, T, steps, q1, v1)
             except (TypeError, ValueError, BufferError):  # not float64 arrays
-                q, v, tau = _floats(q, v, tau)
-                clear = core.period(q, v, tau, self._vlim_a, q1, v1)
-            if clear:
-                return q1, v1
-            f = [a - b for a, b in zip(tau.tolist(), self._gl, strict=True)]
-            return self._saturated(q.tolist(), v.tolist(), f, T, steps, self._vmax)
+                done = self._core.period(*_floats(q, v, tau), T, steps, q1, v1)
+            return (q1, v1) if done else None
         # Python floats: for the few joints of such robots a tenth of the
         # cost of the NumPy products.
         rows_q, rows_v, phi = self._map(T)

@@ -465,14 +465,14 @@ def _tool_error(robot: Robot, q_d: np.ndarray, q: np.ndarray) -> float | None:
     # fetching the placement again for each sample).
     where = [data.oMf[f].translation for f in frames]
 
-    def positions(qs: np.ndarray) -> np.ndarray:  # (samples, frames, 3) [m]
-        out = np.empty((len(qs), len(frames), 3))
+    def positions(qs: np.ndarray) -> np.ndarray:  # (frames, samples, 3) [m]
+        out = np.empty((len(frames), len(qs), 3))
+        each = list(zip(frames, where, out, strict=True))
         for k, q_k in enumerate(qs):
             fk(model, data, q_k)
-            row = out[k]
-            for j, f in enumerate(frames):
+            for f, translation, rows in each:
                 place(model, data, f)
-                row[j] = where[j]
+                rows[k] = translation
         return out
 
     d = positions(q_d) - positions(q)
