@@ -261,3 +261,23 @@ def test_compiled_and_python_exact_periods_agree_without_saturation(monkeypatch)
     # Past the limits: nothing held or clipped.
     assert np.any(np.abs(slow.q_dot) > robot.velocity_limit)
     assert fast.rk4_periods == slow.rk4_periods == 0
+
+
+@pytest.mark.parametrize("name", ["two_pandas", "paper_xy"])
+def test_compiled_and_python_tool_errors_agree(monkeypatch, name):
+    """The tool error's forward-kinematics loop (``scaling._tool_error``),
+    looped in C and in Python over the same random postures: the same
+    number, bit for bit (the same Pinocchio calls)."""
+    import trajscale.scaling as scaling
+    from trajscale import load_config
+    from trajscale._resources import configs_dir
+
+    robot = load_config(configs_dir() / f"{name}.yaml").build().robot
+    rng = np.random.default_rng(4)
+    q_d = pin.neutral(robot.model) + rng.uniform(-0.5, 0.5, (300, robot.n))
+    q = q_d + rng.uniform(-1e-3, 1e-3, q_d.shape)
+    fast = scaling._tool_error(robot, q_d, q)
+    with monkeypatch.context() as m:
+        m.setattr(scaling, "_plant", None)
+        slow = scaling._tool_error(robot, q_d, q)
+    assert fast == slow > 0.0

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ._compiled import kernel
 from .filter import FilterStatus
 from .jerkfilter import JerkStatus
 from .online import Margin, OnlineScaler, ScalerStatus
@@ -36,6 +37,9 @@ __all__ = [
 TRACKING_TOLERANCE = 1e-6
 
 _TORQUE_OFF = int(ScalerStatus.TORQUE_OFF)
+
+#: The compiled loop of the tool error's forward kinematics (None: Python).
+_plant = kernel("_plant")
 _MISMATCH = int(ScalerStatus.MODEL_MISMATCH)
 
 
@@ -458,15 +462,22 @@ def _tool_error(robot: Robot, q_d: np.ndarray, q: np.ndarray) -> float | None:
     if not robot.tool_frames:
         return None
     model, data = robot.model, robot.new_data()
-    frames = [robot.frame_id(f) for f in robot.tool_frames]
+    frames = tuple(robot.frame_id(f) for f in robot.tool_frames)
     fk, place = pin.forwardKinematics, pin.updateFramePlacement
     # Pinocchio hands out references into data.oMf: each of these reads
     # the translation its frame's last update left (a third of the cost of
     # fetching the placement again for each sample).
-    where = [data.oMf[f].translation for f in frames]
+    where = tuple(data.oMf[f].translation for f in frames)
 
     def positions(qs: np.ndarray) -> np.ndarray:  # (frames, samples, 3) [m]
         out = np.empty((len(frames), len(qs), 3))
+        if _plant is not None:  # the same calls, looped in C
+            qs = np.ascontiguousarray(qs, dtype=float)
+            q_buf = np.empty(qs.shape[1])
+            _plant.frame_positions(
+                fk, place, model, data, frames, where, q_buf, qs, out
+            )
+            return out
         each = list(zip(frames, where, out, strict=True))
         for k, q_k in enumerate(qs):
             fk(model, data, q_k)
