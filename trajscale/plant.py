@@ -614,7 +614,7 @@ class _ExactStep:
         ]
 
     def __call__(self, q, v, tau, T, steps):
-        """``(q1, v1)`` [joint units, per second] at the end of a period of ``T`` [s].
+        """``(q1, v1)`` at the end of a period of ``T`` [s], or ``None``.
 
         ``steps``: the fixed-step RK4's count, whose grid the saturated
         branch follows; ``None`` where that branch leaves the period to
@@ -773,8 +773,10 @@ class _DormandPrince:
         self.sub = 1
 
     def __call__(self, q, v, tau, T, steps):
-        """``(q1, v1)`` [joint units, per second] at the end of a period of
-        ``T`` [s], or ``None`` (``steps``: the RK4's count)."""
+        """``(q1, v1)`` at the end of a period of ``T`` [s], or ``None``.
+
+        ``steps``: the RK4's count, the most steps worth trying.
+        """
         n = self._n
         q1, v1 = np.empty(n), np.empty(n)
         if self._kernel is not None:
