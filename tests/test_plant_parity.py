@@ -281,3 +281,25 @@ def test_compiled_and_python_tool_errors_agree(monkeypatch, name):
         m.setattr(scaling, "_plant", None)
         slow = scaling._tool_error(robot, q_d, q)
     assert fast == slow > 0.0
+
+
+@pytest.mark.parametrize("name", ["paper_xy", "panda_spline"])
+def test_compiled_and_python_recordings_agree(monkeypatch, name):
+    """``simulate``'s series recorded by the compiled recorder and by the
+    Python: every series equal, bit for bit."""
+    import trajscale.scaling as scaling
+    from trajscale import load_config
+    from trajscale._resources import configs_dir
+
+    cfg = load_config(configs_dir() / f"{name}.yaml")
+    sc = cfg.build()
+    fast = scaling.run_config(cfg, sc, duration=0.3, noise=True)
+    with monkeypatch.context() as m:
+        m.setattr(scaling, "_plant", None)
+        slow = scaling.run_config(cfg, sc, duration=0.3, noise=True)
+    a, b = fast.series(), slow.series()
+    assert a.keys() == b.keys() and len(a) == 20
+    for key in a:
+        assert a[key].dtype == b[key].dtype, key
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert np.ptp(a["x"]) > 0.0 and np.ptp(a["q_meas"]) > 0.0

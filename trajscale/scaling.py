@@ -38,7 +38,8 @@ TRACKING_TOLERANCE = 1e-6
 
 _TORQUE_OFF = int(ScalerStatus.TORQUE_OFF)
 
-#: The compiled loop of the tool error's forward kinematics (None: Python).
+#: The compiled recording of simulate's series and loop of the tool error's
+#: forward kinematics (``trajscale._plant``; None: the Python).
 _plant = kernel("_plant")
 _MISMATCH = int(ScalerStatus.MODEL_MISMATCH)
 
@@ -264,12 +265,9 @@ def simulate(
     q_rec, q_dot_rec, q_d_rec, q_dot_d_rec, tau_cmd_rec, tau_rec, qm_rec, vm_rec = (
         vectors
     )
-    measure, update, advance = plant.measure, scaler.update, plant.advance
-    every = max(1, n_steps // 100)
-    start = time.perf_counter()
-    for k in range(n_steps):
-        q_meas, q_dot_meas = measure()
-        cmd = update(q_meas, q_dot_meas)
+
+    def record(k, cmd, q_meas, q_dot_meas):
+        """Row ``k`` of the series: the measurement, the command, the state."""
         b = cmd.bounds
         scalars[k] = (
             k * period,
@@ -293,6 +291,24 @@ def simulate(
         tau_rec[k] = cmd.tau
         qm_rec[k] = q_meas
         vm_rec[k] = q_dot_meas
+
+    # The same recording compiled (None: the Python above).
+    row = None if _plant is None else _plant.Recorder(scalars, vectors).row
+    measure, update, advance = plant.measure, scaler.update, plant.advance
+    every = max(1, n_steps // 100)
+    start = time.perf_counter()
+    for k in range(n_steps):
+        q_meas, q_dot_meas = measure()
+        cmd = update(q_meas, q_dot_meas)
+        if row is None:
+            record(k, cmd, q_meas, q_dot_meas)
+        else:
+            try:
+                row(
+                    k, k * period, cmd, scaler.residual.level, plant, q_meas, q_dot_meas
+                )
+            except (TypeError, ValueError, BufferError):  # not float64 arrays
+                record(k, cmd, q_meas, q_dot_meas)
         # The brakes hold the arm when the scaler turns the torque off.
         advance(cmd.tau, period, brake=bool(cmd.status & _TORQUE_OFF))
         if progress is not None and k % every == 0:
