@@ -10,8 +10,9 @@
   estimator's arithmetic, the jerk filter's local bounds, spline and
   ellipse evaluation; see ``trajscale/_compiled.py``), optional in the same
   way; it includes NumPy's C headers (a build requirement).
-* ``trajscale._plant`` (``trajscale/_plant.c``), the plant's Dormand-Prince
-  and RK4 periods compiled, optional in the same way
+* ``trajscale._plant`` (``trajscale/_plant.c``), the plant's periods
+  compiled (exact, Dormand-Prince and RK4), and simulate's recording and
+  tool-error loop, optional in the same way
   (``trajscale.plant.IMPLEMENTATION``).
 * A wheel carries ``robots/`` and ``configs/`` as ``trajscale/_data/``; an
   editable install reads them from the checkout (``trajscale/_resources.py``).

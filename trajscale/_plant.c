@@ -24,6 +24,11 @@
  *
  * Arrays are C-contiguous float64 buffers of n numbers (the joints); vlim
  * and vmax may be None (no velocity saturation).
+ *
+ * And two pieces of the simulation around the plant (trajscale/scaling.py):
+ * Recorder(scalars, vectors).row(...), simulate's per-period recording of
+ * its series, and frame_positions(...), the forward-kinematics loop of the
+ * tool error, the same Pinocchio calls as the Python's.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -1252,7 +1257,9 @@ static PyMethodDef plant_functions[] = {
 
 static struct PyModuleDef plant_module = {
     PyModuleDef_HEAD_INIT, "trajscale._plant",
-    "The plant's period integrators, compiled (see trajscale.plant).", -1,
+    "The plant's period integrators and the simulation's recording, "
+    "compiled (see trajscale.plant, trajscale.scaling).",
+    -1,
     plant_functions,
 };
 

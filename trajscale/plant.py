@@ -28,10 +28,12 @@ Two integrators (:data:`INTEGRATORS`):
   within 1e-9 of the RK4's (``tests/test_plant.py`` checks it on every
   config).
 
-The Dormand-Prince steps and the fixed-step RK4 run in the compiled kernel
-``trajscale._plant`` (``trajscale/_plant.c``, optional, as the filter's)
-where the install built it, around the same ``pinocchio.aba`` calls, and
-in the Python below otherwise (:data:`IMPLEMENTATION` tells which;
+The periods (the exact step with its saturated branch, the Dormand-Prince
+steps with their step-count search, the fixed-step RK4) run in the compiled
+kernel ``trajscale._plant`` (``trajscale/_plant.c``, optional, as the
+filter's) where the install built it, one call a period, around the same
+``pinocchio.aba`` calls and the same matrix exponentials, and in the Python
+below otherwise (:data:`IMPLEMENTATION` tells which;
 ``tests/test_plant_parity.py`` checks the two agree to 1e-12).
 
 :meth:`Plant.measure` returns the state with optional white measurement
@@ -81,9 +83,9 @@ _TOLERANCE = 1e-11
 
 _plant = kernel("_plant")
 
-#: Which code runs the Dormand-Prince steps and the fixed-step RK4 of a
-#: :class:`Plant`: ``"C"`` (the compiled kernel ``trajscale._plant``, the
-#: same arithmetic around the same ``pinocchio.aba`` calls) or ``"Python"``
+#: Which code runs the periods of a :class:`Plant`: ``"C"`` (the compiled
+#: kernel ``trajscale._plant``, the same arithmetic around the same
+#: ``pinocchio.aba`` calls) or ``"Python"``
 #: (the reference below, used where the extension is not built or
 #: ``TRAJSCALE_PURE_PYTHON`` is set, as for the filter).
 IMPLEMENTATION = "Python" if _plant is None else "C"
