@@ -363,17 +363,10 @@ class Plant:
             self.rk4_periods += 1
         h = duration / steps
         if self._kernel is not None:
-            n = self.q.size
+            n = self.robot.n
             q1, v1 = np.empty(n), np.empty(n)
             self._kernel.rk4(
-                np.ascontiguousarray(self.q, dtype=float),
-                np.ascontiguousarray(self.q_dot, dtype=float),
-                np.ascontiguousarray(tau, dtype=float),
-                h,
-                steps,
-                self._vmax_a,
-                q1,
-                v1,
+                *_floats(self.q, self.q_dot, tau), h, steps, self._vmax_a, q1, v1
             )
             self.q, self.q_dot = q1, v1
             self.t += duration
@@ -381,8 +374,8 @@ class Plant:
         q, v = _rk4(
             self._model,
             self._data,
-            self.q.tolist(),
-            self.q_dot.tolist(),
+            np.asarray(self.q, dtype=float).tolist(),
+            np.asarray(self.q_dot, dtype=float).tolist(),
             np.asarray(tau, dtype=float).tolist(),
             self._damping,
             self._vmax,
