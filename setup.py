@@ -13,6 +13,9 @@
 * ``trajscale._plant`` (``trajscale/_plant.c``), the plant's Dormand-Prince
   and RK4 periods compiled, optional in the same way
   (``trajscale.plant.IMPLEMENTATION``).
+* ``trajscale._jerk`` (``trajscale/_jerk.c``), the third-order filter's
+  step compiled, optional in the same way
+  (``trajscale.jerkfilter.IMPLEMENTATION``).
 * A wheel carries ``robots/`` and ``configs/`` as ``trajscale/_data/``; an
   editable install reads them from the checkout (``trajscale/_resources.py``).
 """
@@ -64,6 +67,7 @@ setup(
     ext_modules=[
         Extension("trajscale._vsf", ["trajscale/_vsf.c"], optional=True),
         Extension("trajscale._plant", ["trajscale/_plant.c"], optional=True),
+        Extension("trajscale._jerk", ["trajscale/_jerk.c"], optional=True),
         Extension(
             "trajscale._period",
             sorted(

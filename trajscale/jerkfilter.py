@@ -38,11 +38,26 @@ from __future__ import annotations
 
 import enum
 import math
+import weakref
 from typing import Protocol
 
+from ._compiled import kernel
 from .filter import flag_names
 
-__all__ = ["ConstantJerkLimits", "JerkFilter", "JerkLimits", "JerkStatus"]
+__all__ = [
+    "IMPLEMENTATION",
+    "ConstantJerkLimits",
+    "JerkFilter",
+    "JerkLimits",
+    "JerkStatus",
+    "PyJerkFilter",
+]
+
+_jerk = kernel("_jerk")
+
+#: Which :class:`JerkFilter` this install runs: ``"C"`` (the compiled step
+#: ``trajscale._jerk``, bit-for-bit :class:`PyJerkFilter`) or ``"Python"``.
+IMPLEMENTATION = "Python" if _jerk is None else "C"
 
 _MAX_ABS = 1e100
 
@@ -146,8 +161,12 @@ class JerkLimits(Protocol):
         """The largest viable path velocity at ``x`` [path units/s]."""
 
 
-class JerkFilter:
+class PyJerkFilter:
     """A jerk-limited time-law scaler (see the module docstring).
+
+    :class:`JerkFilter` is this class or, where the extension is built, the
+    same step compiled (:data:`IMPLEMENTATION` tells which; the same states,
+    jerks and status bits); this pure-Python one is the reference.
 
     Args:
         dt: Sampling period ``T`` [s], > 0.
@@ -701,3 +720,111 @@ def stop_distance(v: float, a: float, jd: float, ju: float, floor: float) -> flo
         v += a * dur + 0.5 * jerk * dur * dur
         a += jerk * dur
     return d
+
+
+# ---- the compiled step
+
+_CORES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _constant_numbers(c: ConstantJerkLimits) -> tuple[float, ...]:
+    """What the kernel reads of constant bounds (their viable set's too)."""
+    return (
+        c.vel_max,
+        c.acc_min,
+        c.acc_max,
+        c.jerk_min,
+        c.jerk_max,
+        c.x_final,
+        c._jd,
+        c._ju,
+    )
+
+
+def _compile_limits(limits):
+    """The kernel's copy of ``limits`` (``trajscale._jerk.LimitsCore``).
+
+    For the limits whose every method the kernel transcribes: exactly a
+    :class:`ConstantJerkLimits`, or exactly a
+    :class:`~trajscale.viability.PathJerkLimits` with its own tables and
+    viable set. ``None`` for any other object (a subclass, another
+    implementation of :class:`JerkLimits`): the reference's step then runs.
+    Built once per limits object.
+    """
+    try:
+        return _CORES[limits]
+    except (KeyError, TypeError):  # not yet, or not weakly referable
+        pass
+    core = _build_core(limits)
+    try:
+        _CORES[limits] = core
+    except TypeError:
+        pass
+    return core
+
+
+def _build_core(limits):
+    import numpy as np
+
+    from .pathlimits import PathLimits
+    from .viability import PathJerkLimits, ViableSet
+
+    if type(limits) is ConstantJerkLimits:
+        return _jerk.LimitsCore(
+            _constant_numbers(limits), None, limits.x_final, limits.jerk_reserve
+        )
+    if type(limits) is not PathJerkLimits:
+        return None
+    tables, vs = limits.limits, limits.viable_set
+    end = vs._end.constant
+    if not (
+        type(tables) is PathLimits
+        and type(vs) is ViableSet
+        and getattr(limits.local, "__func__", None) is PathLimits.local
+        and limits.local.__self__ is tables
+        and getattr(limits.viable_velocity, "__func__", None) is ViableSet.top
+        and limits.viable_velocity.__self__ is vs
+        and getattr(limits._interval, "__func__", None) is ViableSet.interval
+        and limits._interval.__self__ is vs
+        and type(limits).viable is PathJerkLimits.viable
+        and (end is None or type(end) is ConstantJerkLimits)
+        and limits.end_zone == vs.end_zone
+        and limits.x_final == tables.x_final
+    ):
+        return None
+    acc, jerk = tables._families
+    f64 = np.float64
+    zone = None
+    if end is not None:
+        zone = (float(limits.end_zone[0]), _constant_numbers(end))
+    path = (
+        np.ascontiguousarray(tables._cap, dtype=f64),
+        np.ascontiguousarray(acc, dtype=f64),
+        np.ascontiguousarray(jerk, dtype=f64),
+        float(tables._inv_dx),
+        float(tables.x_final),
+        int(tables._last),
+        np.array(vs._vt, dtype=f64),
+        np.array(vs._lo_l, dtype=f64),
+        np.array(vs._hi_l, dtype=f64),
+        int(vs._rows),
+        int(vs._zone),
+        float(vs._inv_dx),
+        int(vs._last),
+        zone,
+    )
+    return _jerk.LimitsCore(None, path, float(limits.x_final), limits.jerk_reserve)
+
+
+if _jerk is not None:
+    _jerk.configure(PyJerkFilter.step, _compile_limits)
+
+    class JerkFilter(_jerk.JerkCore, PyJerkFilter):  # noqa: D101 (the reference's)
+        __doc__ = PyJerkFilter.__doc__
+        # The state (x, x_dot, x_ddot, jerk, a_mean, bounds, the status) and
+        # step() are the kernel's; the rest is the reference's. A step on
+        # limits the kernel does not know runs the reference's step.
+        __init__ = PyJerkFilter.__init__
+
+else:
+    JerkFilter = PyJerkFilter  # type: ignore[misc]
