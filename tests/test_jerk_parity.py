@@ -61,9 +61,19 @@ def bits(f) -> tuple:
 # ------------------------------------------------------------------ limits
 
 
+_BUILT: dict = {}
+
+
+def franka_scenario():
+    """configs/panda_franka.yaml and its scenario, built once."""
+    if "franka_scenario" not in _BUILT:
+        cfg = load_config(configs_dir() / "panda_franka.yaml")
+        _BUILT["franka_scenario"] = cfg, cfg.build()
+    return _BUILT["franka_scenario"]
+
+
 def _franka():
-    cfg = load_config(configs_dir() / "panda_franka.yaml")
-    sc = cfg.build()
+    cfg, sc = franka_scenario()
     return PathJerkLimits.cached(sc.robot, sc.path, **dict(cfg.filter.third_order))
 
 
@@ -87,7 +97,6 @@ LIMITS = {
     "constant": lambda: ConstantJerkLimits(1.0, -2.0, 1.5, -20.0, 15.0, 1.0),
     "constant_endless": lambda: ConstantJerkLimits(0.5, -1.0, 3.0, -5.0, 40.0),
 }
-_BUILT: dict = {}
 
 
 def limits_of(name):
@@ -113,7 +122,7 @@ def random_case(rng, limits):
     if lo <= hi and rng.random() < 0.7:
         a = rng.uniform(lo, hi)
     else:
-        a = rng.normal(0.0, 3.0)
+        a = rng.normal(0.0, 3.0) * rng.choice([1.0, 1.0, 30.0])
     cap = limits.local(x).velocity_bound
     r = x + rng.choice([rng.uniform(-0.02, 0.2), 0.0, 10.0 * x_f]) * x_f
     r_dot = cap * rng.choice([rng.uniform(-0.5, 1.0), rng.uniform(1.0, 5.0), 0.0])
@@ -137,8 +146,9 @@ def test_random_steps_are_the_reference_bit_for_bit(name):
         assert float(jc).hex() == float(jp).hex(), (state, ref, brake)
         assert bits(fc) == bits(fp), (state, ref, brake)
         seen |= fp.status_code
-    # The cases reach the shield, the look-ahead, the brake and saturation.
-    assert seen & 256 and seen & 4096 and seen & 1, seen
+    # The cases reach every status bit (empty jerk bounds: on robots only).
+    every = 1 | 256 | 1024 | 2048 | 4096 | 8192 | (0 if "constant" in name else 512)
+    assert seen & every == every, seen
 
 
 @compiled
@@ -201,13 +211,12 @@ def test_the_closed_loop_is_the_reference_bit_for_bit(monkeypatch, case):
     import trajscale.jerkfilter as jerkfilter
     import trajscale.legs as legs
 
-    cfg = load_config(configs_dir() / "panda_franka.yaml")
+    cfg, sc = franka_scenario()  # one path: its viable set built once
     n = 500 if case == "plain" else 700
 
     def run(cls):
         monkeypatch.setattr(jerkfilter, "JerkFilter", cls)
         monkeypatch.setattr(legs, "JerkFilter", cls)
-        sc = cfg.build()
         kp, kv = cfg.gains(sc.robot.n)
         scaler = OnlineScaler(
             sc.robot, sc.path, sc.time_law, kp, kv, cfg.controller.period,
