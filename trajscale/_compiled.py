@@ -1,9 +1,10 @@
 """The compiled kernels, where the install built them (see ``setup.py``).
 
-Three optional C extensions, each transcribing a pure-Python reference
+Four optional C extensions, each transcribing a pure-Python reference
 that stays the definition: ``trajscale._vsf`` (the paper's filter,
 :mod:`trajscale.filter`), ``trajscale._plant`` (the simulated plant's
-integrators, :mod:`trajscale.plant`) and ``trajscale._period`` (the rest of
+integrators, :mod:`trajscale.plant`), ``trajscale._jerk`` (the third-order
+filter's step, :mod:`trajscale.jerkfilter`) and ``trajscale._period`` (the rest of
 the online period: :class:`~trajscale.monitor.MeasurementScreen`,
 :class:`~trajscale.monitor.TorqueResidual`, the arithmetic of
 :class:`~trajscale.bounds.BoundsEstimator`, the jerk filter's local bounds,

@@ -36,6 +36,7 @@ references raise :class:`ValueError`, as for :class:`trajscale.VSFilter`.
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import math
 import weakref
@@ -756,10 +757,8 @@ def _compile_limits(limits):
     except (KeyError, TypeError):  # not yet, or not weakly referable
         pass
     core = _build_core(limits)
-    try:
+    with contextlib.suppress(TypeError):  # not weakly referable: built again
         _CORES[limits] = core
-    except TypeError:
-        pass
     return core
 
 
