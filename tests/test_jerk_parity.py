@@ -253,3 +253,21 @@ def test_the_closed_loop_is_the_reference_bit_for_bit(monkeypatch, case):
         from trajscale import ScalerStatus
 
         assert np.any(ref[:, 4].astype(int) & int(ScalerStatus.FAULT_STOP))
+
+
+def test_a_copy_carries_the_state_as_the_reference_s_does():
+    """``copy.copy`` (the state, the same Ruckig objects) steps on as the
+    original; a deep copy fails alike (Ruckig's objects do not pickle)."""
+    import copy
+
+    limits = limits_of("constant")
+    for cls in (JerkFilter, PyJerkFilter):
+        f = cls(T, 0.1, 0.2, 0.3)
+        f.step(0.5, 0.5, 0.0, limits)
+        g = copy.copy(f)
+        assert bits(g) == bits(f) and g.dt == f.dt
+        f.step(0.6, 0.5, 0.0, limits)
+        g.step(0.6, 0.5, 0.0, limits)
+        assert bits(g) == bits(f)
+        with pytest.raises(TypeError, match="pickle"):
+            copy.deepcopy(f)

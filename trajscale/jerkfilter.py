@@ -825,5 +825,32 @@ if _jerk is not None:
         # limits the kernel does not know runs the reference's step.
         __init__ = PyJerkFilter.__init__
 
+        def __getstate__(self):
+            """The reference's attributes, for copy and pickle."""
+            state = {name: getattr(self, name) for name in _KERNEL_STATE}
+            state.update(self.__dict__)
+            return state
+
+        def __setstate__(self, state):
+            for name, value in state.items():
+                setattr(self, name, value)
+
+    #: What the kernel holds of a filter (the reference's attributes).
+    _KERNEL_STATE = (
+        "x",
+        "x_dot",
+        "x_ddot",
+        "jerk",
+        "a_mean",
+        "bounds",
+        "_status",
+        "_conflict",
+        "_dt",
+        "_otg",
+        "_inp",
+        "_out",
+        "_vel_inp",
+    )
+
 else:
     JerkFilter = PyJerkFilter  # type: ignore[misc]
