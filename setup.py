@@ -14,6 +14,9 @@
   compiled (exact, Dormand-Prince and RK4), and simulate's recording and
   tool-error loop, optional in the same way
   (``trajscale.plant.IMPLEMENTATION``).
+* ``trajscale._jerk`` (``trajscale/_jerk.c``), the third-order filter's
+  step compiled, optional in the same way
+  (``trajscale.jerkfilter.IMPLEMENTATION``).
 * A wheel carries ``robots/`` and ``configs/`` as ``trajscale/_data/``; an
   editable install reads them from the checkout (``trajscale/_resources.py``).
 """
@@ -65,6 +68,7 @@ setup(
     ext_modules=[
         Extension("trajscale._vsf", ["trajscale/_vsf.c"], optional=True),
         Extension("trajscale._plant", ["trajscale/_plant.c"], optional=True),
+        Extension("trajscale._jerk", ["trajscale/_jerk.c"], optional=True),
         Extension(
             "trajscale._period",
             sorted(

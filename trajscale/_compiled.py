@@ -1,15 +1,17 @@
 """The compiled kernels, where the install built them (see ``setup.py``).
 
-Three optional C extensions, each transcribing a pure-Python reference
+Four optional C extensions, each transcribing a pure-Python reference
 that stays the definition: ``trajscale._vsf`` (the paper's filter,
 :mod:`trajscale.filter`), ``trajscale._plant`` (the simulated plant's
 integrators, :mod:`trajscale.plant`, and the simulation's recording,
-:mod:`trajscale.scaling`) and ``trajscale._period`` (the rest of
+:mod:`trajscale.scaling`), ``trajscale._jerk`` (the third-order filter's
+step, :mod:`trajscale.jerkfilter`) and ``trajscale._period`` (the rest of
 the online period: :class:`~trajscale.monitor.MeasurementScreen`,
 :class:`~trajscale.monitor.TorqueResidual`, the arithmetic of
 :class:`~trajscale.bounds.BoundsEstimator`, the jerk filter's local bounds,
-the evaluation of splines and ellipses). Without a compiler at install,
-or with :data:`PURE_PYTHON_ENV` set, the references run.
+the evaluation of splines and ellipses, the second-order period's common
+case). Without a compiler at install, or with :data:`PURE_PYTHON_ENV` set,
+the references run.
 """
 
 from __future__ import annotations
