@@ -338,7 +338,7 @@ def _replay(name: str, periods: int, faults: bool):
     def make():
         return OnlineScaler(
             sc.robot, sc.path, sc.time_law, **sc.gains, period=cfg.controller.period,
-            guard=cfg.filter.guard_option,
+            guard=cfg.filter.guard_option, third_order=dict(cfg.filter.third_order),
         )  # fmt: skip
 
     scaler = make()
@@ -367,7 +367,12 @@ def _replay(name: str, periods: int, faults: bool):
 @compiled
 @pytest.mark.parametrize(
     ("name", "faults"),
-    [("panda_spline.yaml", True), ("paper_xy.yaml", False), ("ur5_line.yaml", True)],
+    [
+        ("panda_spline.yaml", True),
+        ("paper_xy.yaml", False),
+        ("ur5_line.yaml", True),
+        ("panda_franka.yaml", True),  # the third order
+    ],
 )
 def test_the_compiled_common_period_is_the_python_one_bit_for_bit(name, faults):
     """The same readings through OnlineScaler with its compiled common period

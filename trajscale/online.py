@@ -281,19 +281,14 @@ class OnlineScaler:
         self._tau_applied = np.zeros(n)
         self._bounds = Bounds(-math.inf, math.inf, 0.0, math.inf)
         self._last: Command | None = None
-        #: The compiled common period, where it applies (second order, the
-        #: filter on, no observer) and trajscale._period is built.
+        #: The compiled common period, where it applies (the filter on, no
+        #: observer) and trajscale._period is built.
         self._fast = None
-        if (
-            _period is not None
-            and use_filter
-            and self.jerk_limits is None
-            and self.observer is None
-        ):
+        if _period is not None and use_filter and self.observer is None:
             self._fast = _period.FollowCore()
             self._fast._setup(
                 self.screen, self.estimator, self.residual, self.filter, self._main,
-                Command, T, time_law.duration, path.x_final,
+                Command, self.jerk_limits, T, time_law.duration, path.x_final,
                 self.limits.low, self.limits.high, self.start_tolerance,
                 np.asarray(self._v_floor), (
                     _F.SENSOR_OFFSET, _F.TORQUE_SATURATED, _F.INFEASIBLE,

@@ -323,6 +323,12 @@ done:
     return rc;
 }
 
+int
+estimator_terms_run(Estimator *e, double x, double xd, PyObject *q, PyObject *q_dot)
+{
+    return terms(e, x, xd, q, q_dot);
+}
+
 static int
 ready(Estimator *e)
 {

@@ -1,6 +1,7 @@
 /* The online period's common case, compiled: OnlineScaler._update and
- * _follow (trajscale/online.py, the reference) for a second-order tracking
- * period whose readings pass the screen.
+ * _follow (trajscale/online.py, the reference) with Leg.step, for a tracking
+ * period whose readings pass the screen, in second order (the paper's
+ * filter) or third (the jerk filter, its step called as Leg.step does).
  *
  * FollowCore.run(scaler, q, q_dot, k) screens the readings; where they are
  * not clean (bad, jumped, a sensor step, a run of unusable ones) or a joint
@@ -16,7 +17,7 @@
 
 typedef struct {
     PyObject_HEAD
-    PyObject *screen, *estimator, *residual, *filter, *leg, *command;
+    PyObject *screen, *estimator, *residual, *filter, *leg, *command, *jerk_limits;
     double period, duration, x_final;
     Py_ssize_t n;
     double *low, *high, *start_tol, *v_floor;
@@ -24,13 +25,13 @@ typedef struct {
 } Follow;
 
 static PyObject *s_x, *s_x_dot, *s_u, *s_status_code, *s_t_origin, *s_x_end,
-    *s_jerk, *s_step, *s_bounds, *s_r, *s_time_law;
+    *s_jerk, *s_step, *s_bounds, *s_r, *s_time_law, *s_evaluate, *s_bounds3, *s_a_mean;
 
 static int
 follow_traverse(Follow *f, visitproc visit, void *arg)
 {
     PyObject **o = &f->screen;
-    for (int i = 0; i < 6; i++)
+    for (int i = 0; i < 7; i++)
         Py_VISIT(o[i]);
     return 0;
 }
@@ -39,7 +40,7 @@ static int
 follow_clear(Follow *f)
 {
     PyObject **o = &f->screen;
-    for (int i = 0; i < 6; i++)
+    for (int i = 0; i < 7; i++)
         Py_CLEAR(o[i]);
     return 0;
 }
@@ -53,19 +54,20 @@ follow_dealloc(Follow *f)
     Py_TYPE(f)->tp_free((PyObject *)f);
 }
 
-/* _setup(screen, estimator, residual, filter, leg, command, period,
- *        duration, x_final, low, high, start_tolerance, v_floor,
- *        (offset, saturated, infeasible, mismatch, finished), infeasible_mask)
- */
+/* _setup(screen, estimator, residual, filter, leg, command, jerk_limits,
+ *        period, duration, x_final, low, high, start_tolerance, v_floor,
+ *        (offset, saturated, infeasible, mismatch, finished), infeasible_mask):
+ * jerk_limits None for the second order (the paper's filter), else the
+ * third order's limits (the filter a JerkFilter). */
 static PyObject *
 follow_setup(Follow *f, PyObject *args)
 {
-    PyObject *objs[6], *low, *high, *tol, *vfl;
+    PyObject *objs[7], *low, *high, *tol, *vfl;
     double period, duration, x_final;
     long bits[5], mask;
-    if (!PyArg_ParseTuple(args, "O!O!O!OOOdddOOOO(lllll)l", &ScreenType, &objs[0],
+    if (!PyArg_ParseTuple(args, "O!O!O!OOOOdddOOOO(lllll)l", &ScreenType, &objs[0],
                           &EstimatorType, &objs[1], &ResidualType, &objs[2], &objs[3],
-                          &objs[4], &objs[5], &period, &duration, &x_final,
+                          &objs[4], &objs[5], &objs[6], &period, &duration, &x_final,
                           &low, &high, &tol, &vfl, &bits[0], &bits[1], &bits[2],
                           &bits[3], &bits[4], &mask))
         return NULL;
@@ -87,9 +89,11 @@ follow_setup(Follow *f, PyObject *args)
         vec_need(tol, f->start_tol, n, "start_tolerance") < 0 ||
         vec_need(vfl, f->v_floor, n, "v_floor") < 0)
         return NULL;
+    if (objs[6] == Py_None)
+        objs[6] = NULL;
     PyObject **slots = &f->screen;
-    for (int i = 0; i < 6; i++) {
-        Py_INCREF(objs[i]);
+    for (int i = 0; i < 7; i++) {
+        Py_XINCREF(objs[i]);
         Py_XSETREF(slots[i], objs[i]);
     }
     f->period = period;
@@ -206,39 +210,124 @@ follow_run(Follow *f, PyObject *const *args, Py_ssize_t nargs)
     if (get_double(f->filter, s_x, &x) < 0 || get_double(f->filter, s_x_dot, &xd) < 0)
         goto done;
     double t_k = (double)k * T;
-    bounds = estimator_run(e, x, xd, q, qd);
-    if (bounds == NULL)
+    if (f->jerk_limits == NULL) {
+        bounds = estimator_run(e, x, xd, q, qd);
+        if (bounds == NULL)
+            goto done;
+    }
+    else if (estimator_terms_run(e, x, xd, q, qd) < 0)
         goto done;
     if (get_double(f->leg, s_t_origin, &t_origin) < 0 ||
         get_double(f->leg, s_x_end, &x_end) < 0)
         goto done;
     double t = t_k - t_origin;
     law = PyObject_GetAttr(f->leg, s_time_law);
-    if (law == NULL || law_at(law, t, &r) < 0 || law_at(law, t + T, &r_next) < 0)
+    if (law == NULL)
         goto done;
-    r = py_min(r, x_end);
-    r_next = py_min(r_next, x_end);
-    r_o = PyFloat_FromDouble(r);
-    rd_o = PyFloat_FromDouble((r_next - r) / T);
-    if (r_o == NULL || rd_o == NULL)
-        goto done;
-    PyObject *sargs[4] = {f->filter, r_o, rd_o, bounds};
-    u_o = PyObject_VectorcallMethod(s_step, sargs, 4, NULL);
-    if (u_o == NULL)
-        goto done;
-    double u = PyFloat_AsDouble(u_o);
-    if (u == -1.0 && PyErr_Occurred())
-        goto done;
-    if (get_double(f->filter, s_x, &fx) < 0)
-        goto done;
-    if (fx >= x_end) { /* the exact stop at the path end */
-        PyObject *xe = PyFloat_FromDouble(x_end), *zero = PyFloat_FromDouble(0.0);
-        int bad_set = xe == NULL || zero == NULL ||
-                      PyObject_SetAttr(f->filter, s_x, xe) < 0 ||
-                      PyObject_SetAttr(f->filter, s_x_dot, zero) < 0;
-        Py_XDECREF(xe);
-        Py_XDECREF(zero);
-        if (bad_set)
+    double u;
+    if (f->jerk_limits == NULL) {
+        if (law_at(law, t, &r) < 0 || law_at(law, t + T, &r_next) < 0)
+            goto done;
+        r = py_min(r, x_end);
+        r_next = py_min(r_next, x_end);
+        r_o = PyFloat_FromDouble(r);
+        rd_o = PyFloat_FromDouble((r_next - r) / T);
+        if (r_o == NULL || rd_o == NULL)
+            goto done;
+        PyObject *sargs[4] = {f->filter, r_o, rd_o, bounds};
+        u_o = PyObject_VectorcallMethod(s_step, sargs, 4, NULL);
+        if (u_o == NULL)
+            goto done;
+        u = PyFloat_AsDouble(u_o);
+        if (u == -1.0 && PyErr_Occurred())
+            goto done;
+        if (get_double(f->filter, s_x, &fx) < 0)
+            goto done;
+        if (fx >= x_end) { /* the exact stop at the path end */
+            PyObject *xe = PyFloat_FromDouble(x_end), *zero = PyFloat_FromDouble(0.0);
+            int bad_set = xe == NULL || zero == NULL ||
+                          PyObject_SetAttr(f->filter, s_x, xe) < 0 ||
+                          PyObject_SetAttr(f->filter, s_x_dot, zero) < 0;
+            Py_XDECREF(xe);
+            Py_XDECREF(zero);
+            if (bad_set)
+                goto done;
+        }
+    }
+    else {
+        /* Leg.reference3, then the jerk filter's step on the nominal terms. */
+        PyObject *eargs[2] = {law, NULL};
+        PyObject *to = PyFloat_FromDouble(t);
+        if (to == NULL)
+            goto done;
+        eargs[1] = to;
+        PyObject *ref = PyObject_VectorcallMethod(s_evaluate, eargs, 2, NULL);
+        Py_DECREF(to);
+        if (ref == NULL)
+            goto done;
+        double rv[3];
+        int ok = PyTuple_Check(ref) && PyTuple_GET_SIZE(ref) == 3;
+        for (int i = 0; ok && i < 3; i++) {
+            rv[i] = PyFloat_AsDouble(PyTuple_GET_ITEM(ref, i));
+            if (rv[i] == -1.0 && PyErr_Occurred())
+                ok = 0;
+        }
+        Py_DECREF(ref);
+        if (!ok) {
+            if (!PyErr_Occurred())
+                PyErr_SetString(PyExc_TypeError, "time_law.evaluate: expected 3 numbers");
+            goto done;
+        }
+        if (rv[0] >= x_end) {
+            rv[0] = x_end;
+            rv[1] = rv[2] = 0.0;
+        }
+        r = rv[0];
+        r_o = PyFloat_FromDouble(rv[0]);
+        rd_o = PyFloat_FromDouble(rv[1]);
+        PyObject *rdd_o = PyFloat_FromDouble(rv[2]);
+        if (r_o == NULL || rd_o == NULL || rdd_o == NULL) {
+            Py_XDECREF(rdd_o);
+            goto done;
+        }
+        PyObject *sargs[5] = {f->filter, r_o, rd_o, rdd_o, f->jerk_limits};
+        PyObject *jo = PyObject_VectorcallMethod(s_step, sargs, 5, NULL);
+        Py_DECREF(rdd_o);
+        if (jo == NULL)
+            goto done;
+        int set = PyObject_SetAttr(f->leg, s_jerk, jo);
+        Py_DECREF(jo);
+        if (set < 0)
+            goto done;
+        PyObject *fb = PyObject_GetAttr(f->filter, s_bounds3);
+        if (fb == NULL)
+            goto done;
+        double b[3];
+        ok = PyTuple_Check(fb) && PyTuple_GET_SIZE(fb) == 3;
+        for (int i = 0; ok && i < 3; i++) {
+            b[i] = PyFloat_AsDouble(PyTuple_GET_ITEM(fb, i));
+            if (b[i] == -1.0 && PyErr_Occurred())
+                ok = 0;
+        }
+        Py_DECREF(fb);
+        if (!ok) {
+            if (!PyErr_Occurred())
+                PyErr_SetString(PyExc_TypeError, "JerkFilter.bounds: 3 numbers");
+            goto done;
+        }
+        PyObject *nums[4] = {PyFloat_FromDouble(b[0]), PyFloat_FromDouble(b[1]),
+                             PyFloat_FromDouble(0.0), PyFloat_FromDouble(b[2])};
+        if (nums[0] && nums[1] && nums[2] && nums[3])
+            bounds = PyObject_Vectorcall(e->new_bounds, nums, 4, NULL);
+        for (int i = 0; i < 4; i++)
+            Py_XDECREF(nums[i]);
+        if (bounds == NULL)
+            goto done;
+        u_o = PyObject_GetAttr(f->filter, s_a_mean);
+        if (u_o == NULL)
+            goto done;
+        u = PyFloat_AsDouble(u_o);
+        if (u == -1.0 && PyErr_Occurred())
             goto done;
     }
     st_o = PyObject_GetAttr(f->filter, s_status_code);
@@ -313,7 +402,8 @@ follow_intern(void)
     } names[] = {{&s_x, "x"},           {&s_x_dot, "x_dot"},   {&s_u, "u"},
                  {&s_status_code, "status_code"}, {&s_t_origin, "t_origin"},
                  {&s_x_end, "x_end"},   {&s_jerk, "jerk"},     {&s_step, "step"},
-                 {&s_bounds, "_bounds"}, {&s_r, "r"},       {&s_time_law, "time_law"}};
+                 {&s_bounds, "_bounds"}, {&s_r, "r"},       {&s_time_law, "time_law"},
+                 {&s_evaluate, "evaluate"}, {&s_bounds3, "bounds"}, {&s_a_mean, "a_mean"}};
     for (size_t i = 0; i < sizeof(names) / sizeof(names[0]); i++)
         if ((*names[i].slot = PyUnicode_InternFromString(names[i].name)) == NULL)
             return -1;

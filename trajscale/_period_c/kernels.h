@@ -79,6 +79,9 @@ typedef struct {
 /* _update_c(x, x_dot, q, q_dot): the Bounds (a new reference), or NULL. */
 PyObject *estimator_run(Estimator *e, double x, double xd, PyObject *q,
                         PyObject *q_dot);
+/* _terms_c(x, x_dot, q, q_dot): 0, or -1 with an error set. */
+int estimator_terms_run(Estimator *e, double x, double xd, PyObject *q,
+                        PyObject *q_dot);
 /* _command_c(u): the torque arrays, or -1 with an error set. */
 int estimator_torque(Estimator *e, double u, PyObject **tau_cmd, PyObject **tau,
                      int *saturated, double *correction, double *model);
