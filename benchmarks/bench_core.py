@@ -45,6 +45,20 @@ from trajscale._resources import configs_dir
 from trajscale.filter import Bounds, PyVSFilter, VSFilter
 
 
+def kernels() -> str:
+    """Which implementation each kernel runs (C where built, else Python)."""
+    from trajscale import jerkfilter, plant
+    from trajscale._compiled import period
+
+    parts = {
+        "filter": vsf.IMPLEMENTATION,
+        "plant": plant.IMPLEMENTATION,
+        "jerk filter": jerkfilter.IMPLEMENTATION,
+        "period": "Python" if period is None else "C",
+    }
+    return ", ".join(f"{k} {v}" for k, v in parts.items())
+
+
 def load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -190,7 +204,7 @@ def main() -> None:
     args = parser.parse_args()
     reps = args.repeats
     print(
-        f"trajscale filter: {vsf.IMPLEMENTATION}; Python {sys.version.split()[0]}; "
+        f"trajscale kernels: {kernels()}; Python {sys.version.split()[0]}; "
         f"Pinocchio {pin.__version__}; load average {load()}; {reps} repeats, "
         "median [min-max]"
     )
