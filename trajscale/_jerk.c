@@ -18,6 +18,7 @@
 #include <Python.h>
 #include <structmember.h>
 #include <math.h>
+#include "_period_c/rows.h"
 
 /* Python's min(a, b) and max(a, b) for floats: the first unless the second
  * is strictly smaller (larger). */
@@ -399,32 +400,7 @@ acceleration_bounds(const Local *l, double v, double *lo_out, double *hi_out)
         *hi_out = l->c->acc_max;
         return;
     }
-    double s = v * v, lo = -INFINITY, hi = INFINITY;
-    for (Py_ssize_t k = 0; k < l->n_acc; k++) {
-        const double *r = l->acc + 5 * k;
-        double c = r[0], lim = r[1];
-        double d = r[2] * s + r[3] + r[4] * v;
-        if (c == 0.0) {
-            if (fabs(d) > lim) {
-                *lo_out = INFINITY;
-                *hi_out = -INFINITY;
-                return;
-            }
-            continue;
-        }
-        double u1 = (-lim - d) / c, u2 = (lim - d) / c;
-        if (c < 0.0) {
-            double t = u1;
-            u1 = u2;
-            u2 = t;
-        }
-        if (u1 > lo)
-            lo = u1;
-        if (u2 < hi)
-            hi = u2;
-    }
-    *lo_out = lo;
-    *hi_out = hi;
+    rows_acceleration(l->acc, l->n_acc, v, lo_out, hi_out);
 }
 
 /* PyLocalBounds.jerk_bounds(v, a). */
@@ -436,32 +412,7 @@ jerk_bounds(const Local *l, double v, double a, double *lo_out, double *hi_out)
         *hi_out = l->c->jerk_max;
         return;
     }
-    double lo = -INFINITY, hi = INFINITY;
-    for (Py_ssize_t k = 0; k < l->n_jerk; k++) {
-        const double *r = l->jerk + 7 * k;
-        double c = r[0], lim = r[1];
-        double d = (r[2] * v + r[3]) * a + ((r[4] * v + r[5]) * v + r[6]) * v;
-        if (c == 0.0) {
-            if (fabs(d) > lim) {
-                *lo_out = INFINITY;
-                *hi_out = -INFINITY;
-                return;
-            }
-            continue;
-        }
-        double u1 = (-lim - d) / c, u2 = (lim - d) / c;
-        if (c < 0.0) {
-            double t = u1;
-            u1 = u2;
-            u2 = t;
-        }
-        if (u1 > lo)
-            lo = u1;
-        if (u2 < hi)
-            hi = u2;
-    }
-    *lo_out = lo;
-    *hi_out = hi;
+    rows_jerk(l->jerk, l->n_jerk, v, a, lo_out, hi_out);
 }
 
 static void

@@ -2,6 +2,7 @@
  * trajscale.pathlimits.PyLocalBounds (its interpolation and its two loops,
  * operation for operation: bit for bit). */
 #include "common.h"
+#include "rows.h"
 
 typedef struct {
     PyObject_HEAD
@@ -105,27 +106,8 @@ local_acceleration_bounds(Local *l, PyObject *arg)
     double v = PyFloat_AsDouble(arg);
     if (v == -1.0 && PyErr_Occurred())
         return NULL;
-    double s = v * v, lo = -INFINITY, hi = INFINITY;
-    for (Py_ssize_t k = 0; k < l->n_acc; k++) {
-        const double *r = l->acc + 5 * k;
-        double c = r[0], lim = r[1];
-        double d = r[2] * s + r[3] + r[4] * v;
-        if (c == 0.0) {
-            if (fabs(d) > lim)
-                return pair(INFINITY, -INFINITY);
-            continue;
-        }
-        double u1 = (-lim - d) / c, u2 = (lim - d) / c;
-        if (c < 0.0) {
-            double t = u1;
-            u1 = u2;
-            u2 = t;
-        }
-        if (u1 > lo)
-            lo = u1;
-        if (u2 < hi)
-            hi = u2;
-    }
+    double lo, hi;
+    rows_acceleration(l->acc, l->n_acc, v, &lo, &hi);
     return pair(lo, hi);
 }
 
@@ -143,27 +125,8 @@ local_jerk_bounds(Local *l, PyObject *const *args, Py_ssize_t nargs)
     double a = PyFloat_AsDouble(args[1]);
     if (a == -1.0 && PyErr_Occurred())
         return NULL;
-    double lo = -INFINITY, hi = INFINITY;
-    for (Py_ssize_t k = 0; k < l->n_jerk; k++) {
-        const double *r = l->jerk + 7 * k;
-        double c = r[0], lim = r[1];
-        double d = (r[2] * v + r[3]) * a + ((r[4] * v + r[5]) * v + r[6]) * v;
-        if (c == 0.0) {
-            if (fabs(d) > lim)
-                return pair(INFINITY, -INFINITY);
-            continue;
-        }
-        double u1 = (-lim - d) / c, u2 = (lim - d) / c;
-        if (c < 0.0) {
-            double t = u1;
-            u1 = u2;
-            u2 = t;
-        }
-        if (u1 > lo)
-            lo = u1;
-        if (u2 < hi)
-            hi = u2;
-    }
+    double lo, hi;
+    rows_jerk(l->jerk, l->n_jerk, v, a, &lo, &hi);
     return pair(lo, hi);
 }
 
