@@ -18,21 +18,8 @@
 #include <Python.h>
 #include <structmember.h>
 #include <math.h>
+#include "_period_c/pyfloat.h"
 #include "_period_c/rows.h"
-
-/* Python's min(a, b) and max(a, b) for floats: the first unless the second
- * is strictly smaller (larger). */
-static inline double
-py_min(double a, double b)
-{
-    return b < a ? b : a;
-}
-
-static inline double
-py_max(double a, double b)
-{
-    return b > a ? b : a;
-}
 
 /* math.sqrt: a ValueError below 0 (-1 returned, *out untouched). */
 static inline int

@@ -28,6 +28,8 @@
 #endif
 #include <numpy/arrayobject.h>
 
+#include "pyfloat.h"
+
 /* A new float64 array of n entries copied from v (NULL on error). */
 static inline PyObject *
 vec_new(const double *v, Py_ssize_t n)
@@ -110,19 +112,6 @@ list_new(const double *v, Py_ssize_t n)
     return l;
 }
 
-/* Python's min(a, b) and max(a, b) for floats: the first unless the second
- * is strictly smaller (larger). */
-static inline double
-py_min(double a, double b)
-{
-    return b < a ? b : a;
-}
-
-static inline double
-py_max(double a, double b)
-{
-    return b > a ? b : a;
-}
 
 /* Robust running mean of |d| (trajscale.monitor.NoiseScale). */
 typedef struct {

@@ -3,6 +3,26 @@
  * three new arrays. */
 #include "common.h"
 
+/* Three new float64 arrays of n and their data; -1 (none kept) on error. */
+static int
+new3(Py_ssize_t n, PyObject **a, PyObject **b, PyObject **c, double **pa,
+     double **pb, double **pc)
+{
+    *a = vec_zeros(n);
+    *b = vec_zeros(n);
+    *c = vec_zeros(n);
+    if (*a == NULL || *b == NULL || *c == NULL) {
+        Py_XDECREF(*a);
+        Py_XDECREF(*b);
+        Py_XDECREF(*c);
+        return -1;
+    }
+    *pa = PyArray_DATA((PyArrayObject *)*a);
+    *pb = PyArray_DATA((PyArrayObject *)*b);
+    *pc = PyArray_DATA((PyArrayObject *)*c);
+    return 0;
+}
+
 /* (a, b, c), the references stolen (NULL, and all three released, on error). */
 static PyObject *
 triple(PyObject *a, PyObject *b, PyObject *c)
@@ -64,15 +84,10 @@ spline_evaluate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     double t = x - k[i], t2 = t * t, t3 = t2 * t;
     const double *c = (const double *)PyArray_DATA(coef) + (size_t)i * 4 * n;
     const double *c0 = c, *c1 = c + n, *c2 = c + 2 * n, *c3 = c + 3 * n;
-    PyObject *g = vec_zeros(n), *dg = vec_zeros(n), *ddg = vec_zeros(n);
-    if (g == NULL || dg == NULL || ddg == NULL) {
-        Py_XDECREF(g);
-        Py_XDECREF(dg);
-        Py_XDECREF(ddg);
+    PyObject *g, *dg, *ddg;
+    double *pg, *pd, *pdd;
+    if (new3(n, &g, &dg, &ddg, &pg, &pd, &pdd) < 0)
         return NULL;
-    }
-    double *pg = PyArray_DATA((PyArrayObject *)g), *pd = PyArray_DATA((PyArrayObject *)dg);
-    double *pdd = PyArray_DATA((PyArrayObject *)ddg);
     double a1 = 2.0 * t, a2 = 3.0 * t2, b3 = 6.0 * t;
     for (Py_ssize_t j = 0; j < n; j++) {
         pg[j] = c0[j] + t * c1[j] + t2 * c2[j] + t3 * c3[j];
@@ -110,15 +125,10 @@ ellipse_evaluate(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
     const double *a = PyArray_DATA((PyArrayObject *)args[1]);
     const double *b = PyArray_DATA((PyArrayObject *)args[2]);
     double c = cos(x), s = sin(x);
-    PyObject *g = vec_zeros(n), *dg = vec_zeros(n), *ddg = vec_zeros(n);
-    if (g == NULL || dg == NULL || ddg == NULL) {
-        Py_XDECREF(g);
-        Py_XDECREF(dg);
-        Py_XDECREF(ddg);
+    PyObject *g, *dg, *ddg;
+    double *pg, *pd, *pdd;
+    if (new3(n, &g, &dg, &ddg, &pg, &pd, &pdd) < 0)
         return NULL;
-    }
-    double *pg = PyArray_DATA((PyArrayObject *)g), *pd = PyArray_DATA((PyArrayObject *)dg);
-    double *pdd = PyArray_DATA((PyArrayObject *)ddg);
     for (Py_ssize_t j = 0; j < n; j++) {
         pg[j] = o[j] + (a[j] * c + b[j] * s);
         pd[j] = b[j] * c - a[j] * s;
