@@ -6,7 +6,7 @@ that stays the definition: ``trajscale._vsf`` (the paper's filter,
 integrators, :mod:`trajscale.plant`, and the simulation's recording,
 :mod:`trajscale.scaling`), ``trajscale._jerk`` (the third-order filter's
 step, :mod:`trajscale.jerkfilter`) and ``trajscale._period`` (the rest of
-the online period: :class:`~trajscale.monitor.MeasurementScreen`,
+the online period: :class:`~trajscale.screen.MeasurementScreen`,
 :class:`~trajscale.monitor.TorqueResidual`, the arithmetic of
 :class:`~trajscale.bounds.BoundsEstimator`, the jerk filter's local bounds,
 the evaluation of splines and ellipses, the second-order period's common

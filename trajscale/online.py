@@ -258,9 +258,8 @@ class OnlineScaler:
             else np.broadcast_to(np.asarray(start_tolerance, dtype=float), (n,)).copy()
         )
         self.screen = MeasurementScreen(robot, T, self.jump_tolerance)
-        self._v_floor = (
-            0.01 * robot.velocity_limit
-        ).tolist()  # FINISHED's [m/s, rad/s]
+        # FINISHED's velocity floor per joint [m/s or rad/s].
+        self._v_floor = (0.01 * robot.velocity_limit).tolist()
         self.limits = LimitMonitor(robot, path, limit_margin)
         self.residual = TorqueResidual(robot.torque_limit, T)
         self.observer = MomentumObserver(robot, T, m.observer) if m.observer else None
@@ -393,9 +392,10 @@ class OnlineScaler:
             and self._start_count >= self.fault_limit
         ):
             # The common case compiled (trajscale/_period_c/follow.c): this
-            # method and _follow, in their order, with the same kernels. It
-            # hands back the screen's verdict where the readings are not
-            # clean or a limit trips, and the period goes on here.
+            # method, _follow and Leg.step (second or third order), in their
+            # order, over the same kernels. It hands back the screen's
+            # verdict where the readings are not clean or a limit trips, and
+            # the period goes on here.
             out = fast.run(self, q, q_dot, self.k)
             if type(out) is not tuple:
                 self.k += 1

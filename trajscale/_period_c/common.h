@@ -2,7 +2,7 @@
  *
  * Each file here transcribes one pure-Python reference, operation for
  * operation (setup.py builds without floating-point contraction):
- *   screen.c    trajscale.monitor.PyMeasurementScreen (and NoiseScale)
+ *   screen.c    trajscale.screen.PyMeasurementScreen (and NoiseScale)
  *   residual.c  trajscale.monitor.PyTorqueResidual
  *   estimator.c trajscale.bounds.BoundsEstimator's per-period arithmetic
  *   path.c      trajscale.path.Spline.evaluate and Ellipse.evaluate
@@ -113,7 +113,7 @@ list_new(const double *v, Py_ssize_t n)
 }
 
 
-/* Robust running mean of |d| (trajscale.monitor.NoiseScale). */
+/* Robust running mean of |d| (trajscale.screen.NoiseScale). */
 typedef struct {
     double *mean;
     double *floor;

@@ -16,7 +16,7 @@ static PyMethodDef period_methods[] = {
 
 static struct PyModuleDef period_module = {
     PyModuleDef_HEAD_INIT, "trajscale._period",
-    "The online period's kernels, compiled (see trajscale.monitor, "
+    "The online period's kernels, compiled (see trajscale.screen, trajscale.monitor, "
     "trajscale.bounds, trajscale.path).",
     -1, period_methods,
 };

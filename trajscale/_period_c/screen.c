@@ -1,7 +1,7 @@
-/* The measurement screen, compiled: trajscale.monitor.PyMeasurementScreen.
+/* The measurement screen, compiled: trajscale.screen.PyMeasurementScreen.
  *
  * ScreenCore holds the state as C arrays; the Python class
- * trajscale.monitor.MeasurementScreen derives from it, computes the
+ * trajscale.screen.MeasurementScreen derives from it, computes the
  * constants from the robot and calls _setup(). Every method here follows
  * the reference's, line for line (see its docstrings for the why).
  */
@@ -525,7 +525,7 @@ PyTypeObject ScreenType = {
     .tp_name = "trajscale._period.ScreenCore",
     .tp_basicsize = sizeof(Screen),
     .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_BASETYPE | Py_TPFLAGS_HAVE_GC,
-    .tp_doc = "The measurement screen's state and step (see trajscale.monitor).",
+    .tp_doc = "The measurement screen's state and step (see trajscale.screen).",
     .tp_new = screen_new,
     .tp_dealloc = (destructor)screen_dealloc,
     .tp_traverse = (traverseproc)screen_traverse,
