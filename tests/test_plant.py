@@ -256,3 +256,54 @@ def test_saturated_periods_of_the_xy_robot_match_the_rk4(xy):
     assert worst <= 1e-12
     assert at_limit > 150
     assert fast.rk4_periods == 0
+
+
+def near_limit_period(rng, robot):
+    """A state with one joint just inside its velocity limit (by 1e-7 to
+    3e-2 of it) and a random held torque: the saturation may act within
+    the period, or the velocity may turn back before the limit."""
+    n, vmax, tmax = robot.n, robot.velocity_limit, robot.torque_limit
+    q = pin.neutral(robot.model) + rng.uniform(-1.0, 1.0, n)
+    v = rng.uniform(-0.5, 0.5, n) * vmax
+    j = rng.integers(n)
+    v[j] = rng.choice([-1.0, 1.0]) * vmax[j] * (1.0 - 10.0 ** rng.uniform(-7, -1.5))
+    g = pin.rnea(robot.model, robot.model.createData(), q, np.zeros(n), np.zeros(n))
+    return q, v, np.clip(g + rng.uniform(-0.3, 0.3, n) * tmax, -tmax, tmax)
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_near_the_limits_the_fast_step_stays_where_the_rk4_would_not_saturate(
+    name,
+):
+    """Periods starting just inside a velocity limit: where the adaptive
+    plant keeps its Dormand-Prince result (its dense output inside the
+    limits at the RK4's grid points) the RK4 with its saturation gives
+    exactly the RK4 without it (nothing held, nothing clipped) and the two
+    plants agree within 1e-9; the periods where the saturation acts go to
+    the RK4, and only those (the criterion is tight here). Both kinds
+    occur."""
+    robot = load_robot(name)
+    rng = np.random.default_rng(7)
+    n, T = robot.n, 1e-3
+    fast = Plant(robot, np.zeros(n))
+    rk4 = Plant(robot, np.zeros(n), integrator="rk4")
+    free = Plant(robot, np.zeros(n), integrator="rk4", velocity_saturation=False)
+    kept = acted = 0
+    for _ in range(80):
+        q, v, tau = near_limit_period(rng, robot)
+        for p in (fast, rk4, free):
+            p.q, p.q_dot = q.copy(), v.copy()
+        before = fast.rk4_periods
+        for p in (fast, rk4, free):
+            p.advance(tau, T)
+        saturated = not (
+            np.array_equal(rk4.q, free.q) and np.array_equal(rk4.q_dot, free.q_dot)
+        )
+        acted += saturated
+        if fast.rk4_periods == before:
+            kept += 1
+            assert not saturated
+            assert float(np.abs(fast.q - rk4.q).max()) <= 1e-9
+            assert float(np.abs(fast.q_dot - rk4.q_dot).max()) <= 1e-9
+    assert kept >= 10 and acted >= 10
+    assert kept + acted == 80

@@ -303,3 +303,33 @@ def test_compiled_and_python_recordings_agree(monkeypatch, name):
         assert a[key].dtype == b[key].dtype, key
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
     assert np.ptp(a["x"]) > 0.0 and np.ptp(a["q_meas"]) > 0.0
+
+
+@pytest.mark.parametrize("name", ("panda", "ur5"))
+def test_compiled_and_python_agree_on_periods_near_the_limits(monkeypatch, name):
+    """Periods starting just inside a velocity limit, where the bound from
+    the step's ends fails and the dense output at the RK4's grid points
+    decides: the same states, the same periods left to the RK4, and both
+    decisions taken."""
+    robot = load_robot(name)
+    fast, slow = pair(monkeypatch, robot)
+    rng = np.random.default_rng(13)
+    n, vmax = robot.n, robot.velocity_limit
+    decided = []
+    grid_clear = plant_module._DormandPrince._grid_clear
+
+    def spy(self, *args):
+        decided.append(grid_clear(self, *args))
+        return decided[-1]
+
+    monkeypatch.setattr(plant_module._DormandPrince, "_grid_clear", spy)
+    for k in range(40):
+        q, v, tau = random_period(rng, robot, at_limit=False)
+        j = rng.integers(n)
+        v[j] = np.sign(v[j]) * vmax[j] * (1.0 - 10.0 ** rng.uniform(-7, -1.5))
+        for p in (fast, slow):
+            p.q, p.q_dot = q.copy(), v.copy()
+            p.advance(tau, 1e-3)
+        assert close(fast.q, slow.q) and close(fast.q_dot, slow.q_dot), k
+        assert fast.rk4_periods == slow.rk4_periods, k
+    assert True in decided and False in decided

@@ -7,10 +7,10 @@
  *
  * Dynamics(aba, model, data, damping, q_buf, v_buf, tau_buf, tolerance),
  * the integrators of any robot, calling Pinocchio's forward dynamics back:
- *   period(q, v, tau, T, steps, sub, vlim, q_out, v_out) -> int
+ *   period(q, v, tau, T, steps, sub, vlim, vgrid, q_out, v_out) -> int
  *     a whole period of _DormandPrince.__call__ (the search for the step
  *     count, the steps of _DormandPrince._run: stage sums, error estimate,
- *     _clear_of_limits; _steps_for);
+ *     _clear_of_limits, _grid_clear and its dense output; _steps_for);
  *   rk4(q, v, tau, h, steps, vmax, q_out, v_out) -> None
  *     the fixed-step RK4 of _rk4, its velocity saturation included.
  * pinocchio.aba is called back through the Python C API on three
@@ -45,6 +45,12 @@
  * as plant.py's _DP_A and _DP_E (the same quotients, rounded the same). */
 static double DP_A[7][7];
 static double DP_E[7];
+/* The weights of the dense output's last term, plant.py's _DP_D. */
+static const double DP_D[7] = {
+    -12715105075.0 / 11282082432.0, 0.0,
+    87487479700.0 / 32700410799.0,  -10690763975.0 / 1880347072.0,
+    701980252875.0 / 199316789632.0, -1453857185.0 / 822651844.0,
+    69997945.0 / 29380423.0};
 
 static void
 dp_tables(void)
@@ -81,6 +87,7 @@ typedef struct {
     double *mem; /* all of the below: one allocation */
     double *damping, *a0, *y, *yi, *k; /* k: 7 x 2n */
     double *rk;                        /* the RK4's 12 arrays of n */
+    double *dense;                     /* the dense output's 4 arrays of n */
 } DynObject;
 
 static int
@@ -170,7 +177,7 @@ dyn_init(DynObject *self, PyObject *args, PyObject *kwds)
                         "trajscale._plant: damping must be float64 numbers");
         return -1;
     }
-    self->mem = PyMem_Malloc(sizeof(double) * (size_t)(32 * n));
+    self->mem = PyMem_Malloc(sizeof(double) * (size_t)(36 * n));
     if (self->mem == NULL) {
         PyBuffer_Release(&dv);
         PyErr_NoMemory();
@@ -183,6 +190,7 @@ dyn_init(DynObject *self, PyObject *args, PyObject *kwds)
     self->yi = self->y + 2 * n; /* 2n */
     self->k = self->yi + 2 * n; /* 7 x 2n */
     self->rk = self->k + 14 * n; /* 12 x n */
+    self->dense = self->rk + 12 * n; /* 4 x n */
     memcpy(self->damping, dv.buf, sizeof(double) * (size_t)n);
     PyBuffer_Release(&dv);
     static const char *names[3] = {"q_buf", "v_buf", "tau_buf"};
@@ -247,9 +255,47 @@ clear_of_limits(const double *v0, const double *v1, const double *a0,
     return 1;
 }
 
+/* plant.py's _DormandPrince._grid_clear: whether the RK4 of steps steps
+ * per period would neither hold nor clip a joint at its grid points within
+ * step s of sub (of h [s], from the velocities v0 to v1, its stages in k):
+ * the step's dense output (_dense_velocity) strictly inside vgrid at each
+ * of them. */
+static int
+grid_clear(DynObject *self, const double *v0, const double *v1,
+           const double *k, double h, long s, long sub, long steps,
+           const double *vgrid)
+{
+    Py_ssize_t n = self->n, m = 2 * n;
+    double *r2 = self->dense, *r3 = r2 + n, *r4 = r3 + n, *r5 = r4 + n;
+    const double *a[7];
+    for (int j = 0; j < 7; j++)
+        a[j] = k + j * m + n;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        r2[i] = v1[i] - v0[i];
+        r3[i] = h * a[0][i] - r2[i];
+        r4[i] = r2[i] - h * a[6][i] - r3[i];
+        r5[i] = h * (DP_D[0] * a[0][i] + DP_D[2] * a[2][i] +
+                     DP_D[3] * a[3][i] + DP_D[4] * a[4][i] +
+                     DP_D[5] * a[5][i] + DP_D[6] * a[6][i]);
+    }
+    long first = (s * steps + sub - 1) / sub, last = ((s + 1) * steps) / sub;
+    for (long j = first; j <= last; j++) {
+        double theta = (double)(j * sub - s * steps) / (double)steps;
+        double t1 = 1.0 - theta;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            double x = v0[i] +
+                       theta * (r2[i] +
+                                t1 * (r3[i] + theta * (r4[i] + t1 * r5[i])));
+            if (!(fabs(x) < vgrid[i]))
+                return 0;
+        }
+    }
+    return 1;
+}
+
 /* Buffers of the arguments: inputs (read) then outputs (written). */
 typedef struct {
-    Py_buffer b[6];
+    Py_buffer b[7];
     int held;
 } Views;
 
@@ -277,8 +323,10 @@ views_get(Views *vs, PyObject *obj, Py_ssize_t n, int writable,
 
 /* sub steps of h [s] of Dormand-Prince 5(4) from (q, v) with tau held, as
  * _DormandPrince._run: DP_SPLIT (and that step's error estimate in *worst)
- * at the first step whose estimate is above the tolerance, DP_LIMIT where a
- * step is not clear of the velocity limits vlim (NULL: not checked), else
+ * at the first step whose estimate is above the tolerance, DP_LIMIT where
+ * the saturation of the RK4 of steps steps could act in a step (neither
+ * clear_of_limits with vlim nor grid_clear with vgrid; vlim NULL: not
+ * checked), else
  * DP_OK with the fifth-order solution in qo, vo and the largest estimate.
  * fresh false reuses the acceleration at (q, v) of the previous call (the
  * same period, tried again with shorter steps). -1 with a Python error set
@@ -286,8 +334,9 @@ views_get(Views *vs, PyObject *obj, Py_ssize_t n, int writable,
  */
 static int
 dopri_run(DynObject *self, const double *q, const double *v,
-          const double *tau, double h, long sub, const double *vlim,
-          int fresh, double *qo, double *vo, double *worst_out)
+          const double *tau, double h, long sub, long steps,
+          const double *vlim, const double *vgrid, int fresh, double *qo,
+          double *vo, double *worst_out)
 {
     Py_ssize_t n = self->n, m = 2 * n;
     double ah[7][7];
@@ -334,7 +383,9 @@ dopri_run(DynObject *self, const double *q, const double *v,
         if (err > worst || err != err)
             worst = err;
         if (vlim != NULL &&
-            !clear_of_limits(y + n, yi + n, k + n, k + 6 * m + n, h, vlim, n)) {
+            !clear_of_limits(y + n, yi + n, k + n, k + 6 * m + n, h, vlim,
+                             n) &&
+            !grid_clear(self, y + n, yi + n, k, h, s, sub, steps, vgrid)) {
             code = DP_LIMIT;
             break;
         }
@@ -363,21 +414,22 @@ steps_for(DynObject *self, long sub, double err)
     return c > 1.0 ? (long)c : 1;
 }
 
-/* period(q, v, tau, T, steps, sub, vlim, q_out, v_out) -> int
+/* period(q, v, tau, T, steps, sub, vlim, vgrid, q_out, v_out) -> int
  *
  * _DormandPrince.__call__: one period of T [s] in equal Dormand-Prince
  * steps, their count searched from sub (the last period's prediction)
  * below steps (the RK4's count). The new count where the period passed
  * (the result in q_out, v_out), its negative where it did not (the
  * velocity saturation could act, or it would take steps steps): the
- * caller's RK4 then runs.
+ * caller's RK4 then runs. vgrid: the limits of grid_clear (None with vlim).
  */
 static PyObject *
 dyn_period(DynObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    if (nargs != 9) {
-        PyErr_SetString(PyExc_TypeError,
-                        "period(q, v, tau, T, steps, sub, vlim, q_out, v_out)");
+    if (nargs != 10) {
+        PyErr_SetString(
+            PyExc_TypeError,
+            "period(q, v, tau, T, steps, sub, vlim, vgrid, q_out, v_out)");
         return NULL;
     }
     if (self->mem == NULL) {
@@ -391,16 +443,23 @@ dyn_period(DynObject *self, PyObject *const *args, Py_ssize_t nargs)
         return NULL;
     Py_ssize_t n = self->n;
     Views vs = {.held = 0};
-    double *q, *v, *tau, *vlim, *qo, *vo;
+    double *q, *v, *tau, *vlim, *vgrid, *qo, *vo;
     if (views_get(&vs, args[0], n, 0, "q", &q) < 0 ||
         views_get(&vs, args[1], n, 0, "v", &v) < 0 ||
         views_get(&vs, args[2], n, 0, "tau", &tau) < 0 ||
         views_get(&vs, args[6], n, 0, "vlim", &vlim) < 0 ||
-        views_get(&vs, args[7], n, 1, "q_out", &qo) < 0 ||
-        views_get(&vs, args[8], n, 1, "v_out", &vo) < 0)
+        views_get(&vs, args[7], n, 0, "vgrid", &vgrid) < 0 ||
+        views_get(&vs, args[8], n, 1, "q_out", &qo) < 0 ||
+        views_get(&vs, args[9], n, 1, "v_out", &vo) < 0)
         goto fail;
     if (q == NULL || v == NULL || tau == NULL || qo == NULL || vo == NULL) {
-        PyErr_SetString(PyExc_TypeError, "period: only vlim may be None");
+        PyErr_SetString(PyExc_TypeError,
+                        "period: only vlim and vgrid may be None");
+        goto fail;
+    }
+    if ((vlim == NULL) != (vgrid == NULL)) {
+        PyErr_SetString(PyExc_TypeError,
+                        "period: vlim and vgrid are None together");
         goto fail;
     }
     long sub = last < steps - 1 ? last : steps - 1, out = -last;
@@ -410,8 +469,8 @@ dyn_period(DynObject *self, PyObject *const *args, Py_ssize_t nargs)
     while (sub < steps) {
         double err;
         int code =
-            dopri_run(self, q, v, tau, T / (double)sub, sub, vlim, fresh, qo,
-                      vo, &err);
+            dopri_run(self, q, v, tau, T / (double)sub, sub, steps, vlim,
+                      vgrid, fresh, qo, vo, &err);
         fresh = 0;
         if (code < 0)
             goto fail;

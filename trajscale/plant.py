@@ -21,12 +21,16 @@ Two integrators (:data:`INTEGRATORS`):
   every step's error estimate below 1e-11 (rad or m, and per second). The
   count is searched from the one the last period's estimate predicts, so
   a period rarely pays a rejected attempt.
-  Where the velocity saturation could act within the period (a joint at its
-  limit, or within what the period's accelerations can bring it to) the
-  period is integrated by the fixed-step RK4 at ``max_step`` instead, so the
-  saturation's semantics are the RK4's exactly. Elsewhere the result stays
-  within 1e-9 of the RK4's (``tests/test_plant.py`` checks it on every
-  config).
+  Where the velocity saturation could act within the period the period is
+  integrated by the fixed-step RK4 at ``max_step`` instead, so the
+  saturation's semantics are the RK4's exactly: where a joint can come
+  near its limit (a bound from the velocities and accelerations at a
+  step's ends), the Dormand-Prince dense output at the RK4's own grid
+  points decides, the RK4 running only where a joint would be within 1e-9
+  of its limit (at least 1e-10 m/s or rad/s) at one of them (there the
+  RK4 may hold or clip).
+  Elsewhere the result stays within 1e-9 of the RK4's
+  (``tests/test_plant.py`` checks it on every config).
 
 The periods (the exact step with its saturated branch, the Dormand-Prince
 steps with their step-count search, the fixed-step RK4) run in the compiled
@@ -492,8 +496,9 @@ def _clear_of_limits(v0, v1, a0, a1, h: float, vlim) -> bool:
     its ends (lists of floats): the velocity lies within ``h |a1 - a0| / 8``
     of the chord between its ends while the acceleration changes little
     within a step; four times that, and 1e-9 of the limit (``vlim`` is the
-    limit less that), are kept free. Where this fails the fixed-step RK4
-    integrates the period, saturation included.
+    limit less that), are kept free. Where this fails on a Dormand-Prince
+    step :meth:`_DormandPrince._grid_clear` decides; on the exact step of
+    constant inertia, its saturated branch runs.
     """
     half = 0.5 * h
     for x0, x1, b0, b1, lim in zip(v0, v1, a0, a1, vlim, strict=True):
@@ -742,8 +747,8 @@ class _DormandPrince:
     error estimate (the difference of the fifth- and fourth-order
     solutions, on positions and velocities) is below :data:`_TOLERANCE`;
     the fifth-order solution is kept. ``None`` (the caller's RK4 then runs)
-    where that would take as many steps as the RK4, or the velocity
-    saturation could act.
+    where that would take as many steps as the RK4, or the RK4's velocity
+    saturation could act (:meth:`_grid_clear`).
 
     The search for ``sub`` starts from the count the estimate predicts
     from the last period (the local error of a step of ``h`` goes as
@@ -764,6 +769,11 @@ class _DormandPrince:
         # the kernel reads them and as the Python does.
         self._vlim = None if vmax is None else np.asarray(vmax) * (1.0 - 1e-9)
         self._vlim_l = None if vmax is None else self._vlim.tolist()
+        # And less at least 1e-10 [m/s or rad/s], for _grid_clear.
+        self._vgrid = (
+            None if vmax is None else np.minimum(self._vlim, np.asarray(vmax) - 1e-10)
+        )
+        self._vgrid_l = None if vmax is None else self._vgrid.tolist()
         #: The step count to try first on the next period.
         self.sub = 1
 
@@ -775,7 +785,7 @@ class _DormandPrince:
         n = self._n
         q1, v1 = np.empty(n), np.empty(n)
         if self._kernel is not None:
-            args = (T, steps, self.sub, self._vlim, q1, v1)
+            args = (T, steps, self.sub, self._vlim, self._vgrid, q1, v1)
             try:
                 sub = self._kernel.period(q, v, tau, *args)
             except (TypeError, ValueError, BufferError):  # not float64 arrays
@@ -785,7 +795,7 @@ class _DormandPrince:
         q, v, tau = _floats(q, v, tau)
         sub, fresh = max(1, min(self.sub, steps - 1)), True
         while sub < steps:
-            code, err = self._run(q, v, tau, T / sub, sub, fresh, q1, v1)
+            code, err = self._run(q, v, tau, T / sub, sub, steps, fresh, q1, v1)
             fresh = False
             if code == _OK:
                 self.sub = min(sub, _steps_for(sub, err))
@@ -796,13 +806,14 @@ class _DormandPrince:
             sub = max(sub + 1, _steps_for(sub, err))
         return None
 
-    def _run(self, q, v, tau, h, sub, fresh, q_out, v_out):
+    def _run(self, q, v, tau, h, sub, steps, fresh, q_out, v_out):
         """``sub`` steps of ``h`` [s]: ``(code, error estimate)``.
 
         ``_OK`` (the result in ``q_out``, ``v_out``; the largest estimate),
         ``_SPLIT`` (the first estimate above :data:`_TOLERANCE`) or
-        ``_LIMIT`` (a step not clear of the velocity limits). ``fresh``
-        false: the acceleration at ``(q, v)`` is the last call's.
+        ``_LIMIT`` (a step where the velocity saturation of the RK4 of
+        ``steps`` steps per period could act: :meth:`_grid_clear`).
+        ``fresh`` false: the acceleration at ``(q, v)`` is the last call's.
         """
         n, k = self._n, self._k
         aba, model, data, damping = pin.aba, self._model, self._data, self._damping
@@ -815,7 +826,7 @@ class _DormandPrince:
         k[0, :n] = v
         k[0, n:] = self._a0
         worst = 0.0
-        for _ in range(sub):
+        for s in range(sub):
             for i in range(1, 7):
                 yi = y + a_rows[i] @ k[:i]
                 vi = yi[n:]
@@ -826,9 +837,12 @@ class _DormandPrince:
                 return _SPLIT, err
             if err > worst or err != err:  # NaN propagates, as the kernel's
                 worst = err
-            if self._vlim_l is not None and not _clear_of_limits(
-                y[n:].tolist(), yi[n:].tolist(), k[0, n:].tolist(), k[6, n:].tolist(),
-                h, self._vlim_l,
+            if self._vlim_l is not None and not (
+                _clear_of_limits(
+                    y[n:].tolist(), yi[n:].tolist(), k[0, n:].tolist(),
+                    k[6, n:].tolist(), h, self._vlim_l,
+                )
+                or self._grid_clear(y[n:], yi[n:], h, s, sub, steps)
             ):  # fmt: skip
                 return _LIMIT, worst
             y = yi
@@ -836,6 +850,75 @@ class _DormandPrince:
         q_out[:] = y[:n]
         v_out[:] = y[n:]
         return _OK, worst
+
+    def _grid_clear(self, v0, v1, h, s, sub, steps) -> bool:
+        """Whether the RK4 would neither hold nor clip a joint in step ``s``.
+
+        Step ``s`` of ``sub`` (of ``h`` [s], from the velocities ``v0`` to
+        ``v1``, its stages in ``self._k``) holds the RK4's grid points
+        ``j T / steps`` with ``s steps <= j sub <= (s + 1) steps``. The RK4
+        holds a joint only where it starts a step at its velocity limit, and
+        clips only where it ends one beyond: if the step's dense output
+        (:func:`_dense_velocity`) is strictly inside the limit less 1e-9 of
+        it (and less at least 1e-10) at every such point, for every joint,
+        the RK4 runs unsaturated there, and the Dormand-Prince result
+        stands. The margin covers the two integrators' difference at those
+        points: the step's error estimate is below :data:`_TOLERANCE`, the
+        interpolant's error a few times that, the RK4's far less.
+        """
+        dense = _dense_velocity(v0, v1, self._k, h, self._n)
+        first = -(-s * steps // sub)  # ceil(s steps / sub)
+        for j in range(first, ((s + 1) * steps) // sub + 1):
+            theta = (j * sub - s * steps) / steps
+            for x, lim in zip(dense(theta), self._vgrid_l, strict=True):
+                if not abs(x) < lim:
+                    return False
+        return True
+
+
+# The dense output of Dormand-Prince 5(4) (Hairer, Norsett and Wanner,
+# "Solving Ordinary Differential Equations I", dopri5's contd5): the
+# weights of the fourth-order interpolant's last term, per stage.
+_DP_D = (
+    -12715105075.0 / 11282082432.0,
+    0.0,
+    87487479700.0 / 32700410799.0,
+    -10690763975.0 / 1880347072.0,
+    701980252875.0 / 199316789632.0,
+    -1453857185.0 / 822651844.0,
+    69997945.0 / 29380423.0,
+)
+
+
+def _dense_velocity(v0, v1, k, h: float, n: int):
+    """The velocity within a Dormand-Prince step, as a function of ``theta``.
+
+    ``v0``, ``v1``: the velocities at the step's ends (arrays of ``n``),
+    ``k``: its seven stages (rows of ``[velocity; acceleration]``, the
+    last the acceleration at its end), ``h``: its length [s]. The
+    interpolant (Shampine's, :data:`_DP_D`) is ``v0`` at ``theta = 0`` and
+    meets ``v1`` at ``theta = 1`` to rounding; returns a list of ``n``
+    floats for ``0 <= theta <= 1``.
+    """
+    a = k[:, n:]
+    r2 = v1 - v0
+    r3 = h * a[0] - r2
+    r4 = r2 - h * a[6] - r3
+    d = _DP_D
+    r5 = h * (
+        d[0] * a[0] + d[2] * a[2] + d[3] * a[3] + d[4] * a[4] + d[5] * a[5]
+        + d[6] * a[6]
+    )  # fmt: skip
+    r1, r2, r3, r4, r5 = (x.tolist() for x in (v0, r2, r3, r4, r5))
+
+    def at(theta: float) -> list[float]:
+        t1 = 1.0 - theta
+        return [
+            b + theta * (c + t1 * (e + theta * (f + t1 * g)))
+            for b, c, e, f, g in zip(r1, r2, r3, r4, r5, strict=True)
+        ]
+
+    return at
 
 
 def _floats(*arrays) -> list[np.ndarray]:
