@@ -10,7 +10,7 @@
   estimator's arithmetic, the jerk filter's local bounds, spline and
   ellipse evaluation; see ``trajscale/_compiled.py``), optional in the same
   way; it includes NumPy's C headers (a build requirement).
-* ``trajscale._plant`` (``trajscale/_plant.c``), the plant's periods
+* ``trajscale._plant`` (``trajscale/_plant_c/``), the plant's periods
   compiled (exact, Dormand-Prince and RK4), and simulate's recording and
   tool-error loop, optional in the same way
   (``trajscale.plant.IMPLEMENTATION``).
@@ -67,7 +67,14 @@ class BuildPy(build_py):
 setup(
     ext_modules=[
         Extension("trajscale._vsf", ["trajscale/_vsf.c"], optional=True),
-        Extension("trajscale._plant", ["trajscale/_plant.c"], optional=True),
+        Extension(
+            "trajscale._plant",
+            sorted(
+                str(p.relative_to(HERE))
+                for p in (HERE / "trajscale" / "_plant_c").glob("*.c")
+            ),
+            optional=True,
+        ),
         Extension("trajscale._jerk", ["trajscale/_jerk.c"], optional=True),
         Extension(
             "trajscale._period",

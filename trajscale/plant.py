@@ -34,7 +34,7 @@ Two integrators (:data:`INTEGRATORS`):
 
 The periods (the exact step with its saturated branch, the Dormand-Prince
 steps with their step-count search, the fixed-step RK4) run in the compiled
-kernel ``trajscale._plant`` (``trajscale/_plant.c``, optional, as the
+kernel ``trajscale._plant`` (``trajscale/_plant_c/``, optional, as the
 filter's) where the install built it, one call a period, around the same
 ``pinocchio.aba`` calls and the same matrix exponentials, and in the Python
 below otherwise (:data:`IMPLEMENTATION` tells which;
