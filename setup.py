@@ -14,7 +14,7 @@
   compiled (exact, Dormand-Prince and RK4), and simulate's recording and
   tool-error loop, optional in the same way
   (``trajscale.plant.IMPLEMENTATION``).
-* ``trajscale._jerk`` (``trajscale/_jerk.c``), the third-order filter's
+* ``trajscale._jerk`` (``trajscale/_jerk_c/``), the third-order filter's
   step compiled, optional in the same way
   (``trajscale.jerkfilter.IMPLEMENTATION``).
 * A wheel carries ``robots/`` and ``configs/`` as ``trajscale/_data/``; an
@@ -68,7 +68,14 @@ setup(
     ext_modules=[
         Extension("trajscale._vsf", ["trajscale/_vsf.c"], optional=True),
         Extension("trajscale._plant", ["trajscale/_plant.c"], optional=True),
-        Extension("trajscale._jerk", ["trajscale/_jerk.c"], optional=True),
+        Extension(
+            "trajscale._jerk",
+            sorted(
+                str(p.relative_to(HERE))
+                for p in (HERE / "trajscale" / "_jerk_c").glob("*.c")
+            ),
+            optional=True,
+        ),
         Extension(
             "trajscale._period",
             sorted(

@@ -1,6 +1,6 @@
 """Unit tests: the compiled third-order step against its pure-Python reference.
 
-``trajscale._jerk`` (``trajscale/_jerk.c``) transcribes
+``trajscale._jerk`` (``trajscale/_jerk_c/``) transcribes
 :meth:`~trajscale.jerkfilter.PyJerkFilter.step` and the bounds it reads (the
 local bounds, the viable set's interval and top, the end zone's closed form),
 calling Ruckig through its Python objects as the reference does. Driven

@@ -1,7 +1,7 @@
 /* The jerk filter's bound families at one path position (header only).
  *
  * trajscale.pathlimits.PyLocalBounds' two loops, shared by local.c
- * (LocalBoundsCore) and trajscale/_jerk.c (the compiled step): each row
+ * (LocalBoundsCore) and trajscale/_jerk_c/ (the compiled step): each row
  * is one joint's |coef u + drift| <= limit, the interval of u over all
  * rows their intersection, (inf, -inf) where a row with coef 0 has its
  * drift alone beyond its limit.
