@@ -8,13 +8,14 @@
 * ``trajscale._period`` (``trajscale/_period_c/``), the rest of the online
   period compiled (the measurement screen, the torque residual, the bounds
   estimator's arithmetic, the jerk filter's local bounds, spline and
-  ellipse evaluation; see ``trajscale/_compiled.py``), optional in the same
-  way; it includes NumPy's C headers (a build requirement).
+  ellipse evaluation, the tracking period's common case; see
+  ``trajscale/_compiled.py``), optional in the same way; it includes
+  NumPy's C headers (a build requirement).
 * ``trajscale._plant`` (``trajscale/_plant_c/``), the plant's periods
   compiled (exact, Dormand-Prince and RK4), and simulate's recording and
   tool-error loop, optional in the same way
   (``trajscale.plant.IMPLEMENTATION``).
-* ``trajscale._jerk`` (``trajscale/_jerk.c``), the third-order filter's
+* ``trajscale._jerk`` (``trajscale/_jerk_c/``), the third-order filter's
   step compiled, optional in the same way
   (``trajscale.jerkfilter.IMPLEMENTATION``).
 * A wheel carries ``robots/`` and ``configs/`` as ``trajscale/_data/``; an
@@ -31,6 +32,13 @@ from setuptools.command.build_py import build_py
 HERE = Path(__file__).resolve().parent
 
 
+def _sources(folder: str) -> list[str]:
+    """The C files of an extension built from a folder of trajscale/."""
+    return sorted(
+        str(p.relative_to(HERE)) for p in (HERE / "trajscale" / folder).glob("*.c")
+    )
+
+
 def _numpy_include() -> list[str]:
     """NumPy's C headers (a build requirement), for trajscale._period."""
     try:
@@ -41,12 +49,20 @@ def _numpy_include() -> list[str]:
 
 
 class BuildExt(build_ext):
-    """``-ffp-contract=off`` (and optimisation) for GCC and Clang."""
+    """``-ffp-contract=off`` (and optimisation) for GCC and Clang.
+
+    ``-fvisibility=hidden`` too: the functions the files of one kernel share
+    stay inside its library (``PyInit_*`` is exported by ``PyMODINIT_FUNC``).
+    """
 
     def build_extensions(self):
         if self.compiler.compiler_type != "msvc":
             for ext in self.extensions:
-                ext.extra_compile_args = ["-O2", "-ffp-contract=off"]
+                ext.extra_compile_args = [
+                    "-O2",
+                    "-ffp-contract=off",
+                    "-fvisibility=hidden",
+                ]
         super().build_extensions()
 
 
@@ -67,21 +83,11 @@ class BuildPy(build_py):
 setup(
     ext_modules=[
         Extension("trajscale._vsf", ["trajscale/_vsf.c"], optional=True),
-        Extension(
-            "trajscale._plant",
-            sorted(
-                str(p.relative_to(HERE))
-                for p in (HERE / "trajscale" / "_plant_c").glob("*.c")
-            ),
-            optional=True,
-        ),
-        Extension("trajscale._jerk", ["trajscale/_jerk.c"], optional=True),
+        Extension("trajscale._plant", _sources("_plant_c"), optional=True),
+        Extension("trajscale._jerk", _sources("_jerk_c"), optional=True),
         Extension(
             "trajscale._period",
-            sorted(
-                str(p.relative_to(HERE))
-                for p in (HERE / "trajscale" / "_period_c").glob("*.c")
-            ),
+            _sources("_period_c"),
             include_dirs=_numpy_include(),
             optional=True,
         ),
