@@ -479,7 +479,7 @@ fail:
 
 static PyMethodDef dyn_methods[] = {
     {"period", (PyCFunction)(void (*)(void))dyn_period, METH_FASTCALL,
-     "period(q, v, tau, T, steps, sub, vlim, q_out, v_out) -> int"},
+     "period(q, v, tau, T, steps, sub, vlim, vgrid, q_out, v_out) -> int"},
     {"rk4", (PyCFunction)(void (*)(void))dyn_rk4, METH_FASTCALL,
      "rk4(q, v, tau, h, steps, vmax, q_out, v_out) -> None"},
     {NULL},
