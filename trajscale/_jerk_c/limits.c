@@ -254,25 +254,17 @@ lim_local(const Limits *L, double x, Local *out)
         return 0;
     }
     out->c = NULL;
-    double f = py_min(py_max(x, 0.0), L->l_x_final) * L->l_inv_dx;
-    if (!isfinite(f))
-        return int_error(f);
-    Py_ssize_t i = (Py_ssize_t)f;
-    if (L->l_last - 1 < i)
-        i = L->l_last - 1;
-    double w = f - (double)i;
+    Py_ssize_t i;
+    double w;
+    if (rows_cell(x, L->l_x_final, L->l_inv_dx, L->l_last, &i, &w) < 0)
+        return int_error(py_min(py_max(x, 0.0), L->l_x_final) * L->l_inv_dx);
     double c0 = L->cap[i], c1 = L->cap[i + 1];
     out->velocity_bound = c0 + w * (c1 - c0);
     out->velocity_slope = (c1 - c0) * L->l_inv_dx;
     Py_ssize_t m = 5 * L->n_acc;
-    const double *p = L->acc + i * m, *q = p + m;
-    for (Py_ssize_t k = 0; k < m; k++)
-        out->acc[k] = p[k] + w * (q[k] - p[k]);
+    rows_lerp(L->acc + i * m, m, w, out->acc);
     m = 7 * L->n_jerk;
-    p = L->jerk + i * m;
-    q = p + m;
-    for (Py_ssize_t k = 0; k < m; k++)
-        out->jerk[k] = p[k] + w * (q[k] - p[k]);
+    rows_lerp(L->jerk + i * m, m, w, out->jerk);
     out->n_acc = L->n_acc;
     out->n_jerk = L->n_jerk;
     return 0;

@@ -36,10 +36,7 @@ interpolate(PyObject *obj, Py_ssize_t i, double w, Py_ssize_t width, double *out
     *rows = PyArray_DIM(a, 1);
     if (out == NULL)
         return 0;
-    const double *p = (const double *)PyArray_DATA(a) + (size_t)i * m;
-    const double *q = p + m;
-    for (Py_ssize_t k = 0; k < m; k++)
-        out[k] = p[k] + w * (q[k] - p[k]);
+    rows_lerp((const double *)PyArray_DATA(a) + (size_t)i * m, m, w, out);
     return 0;
 }
 
@@ -59,15 +56,12 @@ local_new(PyTypeObject *type, PyObject *args, PyObject *kw)
         PyErr_SetString(PyExc_TypeError, "LocalBoundsCore: cap (last + 1,) float64");
         return NULL;
     }
-    double f = py_min(py_max(x, 0.0), x_final) * inv_dx;
-    if (!isfinite(f)) {
+    Py_ssize_t i;
+    double w;
+    if (rows_cell(x, x_final, inv_dx, last, &i, &w) < 0) {
         PyErr_SetString(PyExc_ValueError, "cannot convert float NaN to integer");
         return NULL;
     }
-    Py_ssize_t i = (Py_ssize_t)f;
-    if (last - 1 < i)
-        i = last - 1;
-    double w = f - (double)i;
     Py_ssize_t ra, rj;
     if (interpolate(acc_o, i, w, 5, NULL, &ra) < 0 ||
         interpolate(jerk_o, i, w, 7, NULL, &rj) < 0)

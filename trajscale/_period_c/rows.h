@@ -1,6 +1,7 @@
 /* The jerk filter's bound families at one path position (header only).
  *
- * trajscale.pathlimits.PyLocalBounds' two loops, shared by local.c
+ * trajscale.pathlimits.PyLocalBounds' cell, interpolation and two loops,
+ * shared by local.c
  * (LocalBoundsCore) and trajscale/_jerk_c/ (the compiled step): each row
  * is one joint's |coef u + drift| <= limit, the interval of u over all
  * rows their intersection, (inf, -inf) where a row with coef 0 has its
@@ -10,6 +11,36 @@
 #define TRAJSCALE_ROWS_H
 
 #include <math.h>
+
+#include "pyfloat.h"
+
+/* PyLocalBounds' grid cell of x: x clamped to [0, x_final], cell i (at most
+ * last - 1) and weight w of the cell's far end. 0, or -1 where the scaled x
+ * is not finite (int() would raise: the caller says how). */
+static inline int
+rows_cell(double x, double x_final, double inv_dx, Py_ssize_t last, Py_ssize_t *i,
+          double *w)
+{
+    double f = py_min(py_max(x, 0.0), x_final) * inv_dx;
+    if (!isfinite(f))
+        return -1;
+    Py_ssize_t c = (Py_ssize_t)f;
+    if (last - 1 < c)
+        c = last - 1;
+    *i = c;
+    *w = f - (double)c;
+    return 0;
+}
+
+/* A table's m numbers at a cell's weight w: out = p + w (p[m:] - p), with p
+ * the cell's row and p[m:] the next one's. */
+static inline void
+rows_lerp(const double *p, Py_ssize_t m, double w, double *out)
+{
+    const double *q = p + m;
+    for (Py_ssize_t k = 0; k < m; k++)
+        out[k] = p[k] + w * (q[k] - p[k]);
+}
 
 /* One row into [lo, hi]; 1 if it empties the interval outright. */
 static inline int
