@@ -126,6 +126,7 @@ class BoundsEstimator(_Base):
         self.v_path = np.zeros(n)
         self.torque_joint = -1
         self.velocity_joint = -1
+        self._actuator = self._tau_max  # command()'s saturation (saturate_at)
         self._compiled = _period is not None
         if self._compiled:
             mask = weighted if self.weighted is not None else ()
@@ -135,7 +136,7 @@ class BoundsEstimator(_Base):
                 self._vel_max, [i for i, _ in self._acc],
                 np.array([a for _, a in self._acc], dtype=float),
                 0 if self.weighted is None else 1 if self.weighted is True else 2,
-                mask, self._tau_max,
+                mask, self._actuator,
             )  # fmt: skip
             # The compiled period, called as the reference's methods are.
             self.update = self._update_c
@@ -248,7 +249,7 @@ class BoundsEstimator(_Base):
         torques = tau_cmd.tolist()  # Python floats: cheaper than NumPy here
         if not all(map(math.isfinite, torques)):
             raise FloatingPointError("non-finite torque")
-        limit = getattr(self, "_actuator", self._tau_max)
+        limit = self._actuator
         tau = np.minimum(np.maximum(tau_cmd, -limit), limit)
         saturated = any(
             abs(a) > m for a, m in zip(torques, limit.tolist(), strict=True)
