@@ -396,3 +396,37 @@ def test_the_compiled_common_period_is_the_python_one_bit_for_bit(name, faults):
         slow.filter.x_dot,
     )
     assert fast.residual.value == slow.residual.value
+
+
+@compiled
+def test_the_compiled_period_unpacks_as_python_does():
+    """A path and a time-law of the user's returning lists, not tuples: the
+    compiled period takes them as the Python one does ("a, b, c = ..."), in
+    the third order (``time_law.evaluate``) and with the estimator's path."""
+    from trajscale import OnlineScaler, Plant, load_config
+    from trajscale._resources import configs_dir
+
+    cfg = load_config(configs_dir() / "panda_franka.yaml")
+    sc = cfg.build()
+
+    class ListLaw(type(sc.time_law)):
+        def evaluate(self, t):
+            return list(super().evaluate(t))
+
+    class ListPath(type(sc.path)):
+        def evaluate(self, x):
+            return list(super().evaluate(x))
+
+    sc.time_law.__class__, sc.path.__class__ = ListLaw, ListPath
+    options = {"period": 1e-3, "third_order": dict(cfg.filter.third_order)}
+    fast = OnlineScaler(sc.robot, sc.path, sc.time_law, **sc.gains, **options)
+    slow = OnlineScaler(sc.robot, sc.path, sc.time_law, **sc.gains, **options)
+    slow._fast = None
+    plant = Plant(sc.robot, sc.path.evaluate(0.0)[0])
+    for _ in range(300):
+        q, v = plant.measure()
+        a, b = fast.update(q, v), slow.update(q, v)
+        assert a.status == b.status == 0
+        np.testing.assert_array_equal(a.tau, b.tau)
+        plant.advance(a.tau, 1e-3)
+    assert fast.filter.x == slow.filter.x > 0.0

@@ -94,6 +94,21 @@ vec_need(PyObject *obj, double *out, Py_ssize_t n, const char *what)
     return ok == 1 ? 0 : -1;
 }
 
+/* obj unpacked as Python's "a, b, c = obj" would: a fast sequence of its 3
+ * items (a new reference; the items borrowed from it), or NULL with the
+ * error (what names the value). */
+static inline PyObject *
+seq3(PyObject *obj, const char *what)
+{
+    PyObject *seq = PySequence_Fast(obj, what);
+    if (seq != NULL && PySequence_Fast_GET_SIZE(seq) != 3) {
+        PyErr_Format(PyExc_ValueError, "%s: expected 3 values, got %zd", what,
+                     PySequence_Fast_GET_SIZE(seq));
+        Py_CLEAR(seq);
+    }
+    return seq;
+}
+
 /* A list of n Python floats. */
 static inline PyObject *
 list_new(const double *v, Py_ssize_t n)

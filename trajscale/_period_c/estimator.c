@@ -234,15 +234,15 @@ terms(Estimator *e, double x, double xd, PyObject *q_obj, PyObject *qd_obj)
     xo = PyFloat_FromDouble(x);
     if (xo == NULL)
         goto done;
-    out = PyObject_CallOneArg(e->evaluate, xo);
+    PyObject *call = PyObject_CallOneArg(e->evaluate, xo);
+    if (call == NULL)
+        goto done;
+    out = seq3(call, "path.evaluate(x)");
+    Py_DECREF(call);
     if (out == NULL)
         goto done;
-    if (!PyTuple_Check(out) || PyTuple_GET_SIZE(out) != 3) {
-        PyErr_SetString(PyExc_TypeError, "path.evaluate(x): expected 3 arrays");
-        goto done;
-    }
-    PyObject *go = PyTuple_GET_ITEM(out, 0), *dgo = PyTuple_GET_ITEM(out, 1);
-    PyObject *ddgo = PyTuple_GET_ITEM(out, 2);
+    PyObject **items = PySequence_Fast_ITEMS(out);
+    PyObject *go = items[0], *dgo = items[1], *ddgo = items[2];
     if (vec_need(go, g, n, "Gamma(x)") < 0 || vec_need(dgo, dg, n, "Gamma'(x)") < 0 ||
         vec_need(ddgo, ddg, n, "Gamma''(x)") < 0)
         goto done;

@@ -261,23 +261,24 @@ follow_run(Follow *f, PyObject *const *args, Py_ssize_t nargs)
         if (to == NULL)
             goto done;
         eargs[1] = to;
-        PyObject *ref = PyObject_VectorcallMethod(s_evaluate, eargs, 2, NULL);
+        PyObject *call = PyObject_VectorcallMethod(s_evaluate, eargs, 2, NULL);
         Py_DECREF(to);
+        if (call == NULL)
+            goto done;
+        PyObject *ref = seq3(call, "time_law.evaluate(t)");
+        Py_DECREF(call);
         if (ref == NULL)
             goto done;
         double rv[3];
-        int ok = PyTuple_Check(ref) && PyTuple_GET_SIZE(ref) == 3;
+        int ok = 1;
         for (int i = 0; ok && i < 3; i++) {
-            rv[i] = PyFloat_AsDouble(PyTuple_GET_ITEM(ref, i));
+            rv[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(ref, i));
             if (rv[i] == -1.0 && PyErr_Occurred())
                 ok = 0;
         }
         Py_DECREF(ref);
-        if (!ok) {
-            if (!PyErr_Occurred())
-                PyErr_SetString(PyExc_TypeError, "time_law.evaluate: expected 3 numbers");
+        if (!ok)
             goto done;
-        }
         if (rv[0] >= x_end) {
             rv[0] = x_end;
             rv[1] = rv[2] = 0.0;
@@ -302,19 +303,19 @@ follow_run(Follow *f, PyObject *const *args, Py_ssize_t nargs)
         PyObject *fb = PyObject_GetAttr(f->filter, s_bounds3);
         if (fb == NULL)
             goto done;
+        PyObject *fbs = seq3(fb, "JerkFilter.bounds");
+        Py_DECREF(fb);
+        if (fbs == NULL)
+            goto done;
         double b[3];
-        ok = PyTuple_Check(fb) && PyTuple_GET_SIZE(fb) == 3;
         for (int i = 0; ok && i < 3; i++) {
-            b[i] = PyFloat_AsDouble(PyTuple_GET_ITEM(fb, i));
+            b[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(fbs, i));
             if (b[i] == -1.0 && PyErr_Occurred())
                 ok = 0;
         }
-        Py_DECREF(fb);
-        if (!ok) {
-            if (!PyErr_Occurred())
-                PyErr_SetString(PyExc_TypeError, "JerkFilter.bounds: 3 numbers");
+        Py_DECREF(fbs);
+        if (!ok)
             goto done;
-        }
         PyObject *nums[4] = {PyFloat_FromDouble(b[0]), PyFloat_FromDouble(b[1]),
                              PyFloat_FromDouble(0.0), PyFloat_FromDouble(b[2])};
         if (nums[0] && nums[1] && nums[2] && nums[3])
