@@ -9,6 +9,7 @@ from __future__ import annotations
 import base64
 import json
 import math
+import pathlib
 import re
 import struct
 import subprocess
@@ -26,12 +27,12 @@ from trajscale._resources import configs_dir
 from trajscale.cli import main
 from trajscale.config import Config
 from trajscale.viz import write_figures, write_replay
+from trajscale.viz._charts import _per_frame
 from trajscale.viz.plots import FIGURES, _joint_grid, _tags, figure_kinds
 from trajscale.viz.replay import (
     HOLD_AT_END,
     REPLAY_FPS,
     _legend,
-    _per_frame,
     _thin,
 )
 
@@ -527,3 +528,21 @@ def test_a_robot_with_jerk_limits_gets_their_figures_and_panel(tmp_path):
     }
     page = write_replay(run, tmp_path / "r.html").read_text("utf-8")
     assert "torque-rate usage" in page
+
+
+def test_the_replay_page_files_are_package_data():
+    """A non-editable install has the page: pyproject.toml ships every file."""
+    import ast
+    import fnmatch
+
+    from trajscale.viz._page import PAGE_FILES
+
+    text = (pathlib.Path(__file__).parents[1] / "pyproject.toml").read_text()
+    section = text.split("[tool.setuptools.package-data]\n", 1)[1].split("\n[", 1)[0]
+    line = next(x for x in section.splitlines() if x.startswith("trajscale ="))
+    patterns = ast.literal_eval(line.split("=", 1)[1].strip())
+    folder = pathlib.Path(trajscale.__file__).parent / "viz" / "replay_page"
+    shipped = sorted(p.name for p in folder.iterdir())
+    assert sorted(PAGE_FILES) == shipped
+    for name in shipped:
+        assert any(fnmatch.fnmatch(f"viz/replay_page/{name}", p) for p in patterns)

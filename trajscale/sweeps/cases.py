@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..exceptions import TrajscaleError, one_line
+from .keys import configure
 
 __all__ = [
     "RunOptions",
@@ -75,7 +76,6 @@ def uninstall(sweep_id: str) -> None:
 
 
 def _installed(sweep_id: str, assignments) -> tuple[dict[str, Any], RunOptions]:
-    from .spec import configure
 
     if sweep_id not in _SWEEPS:
         raise RuntimeError(
