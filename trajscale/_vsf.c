@@ -1,8 +1,9 @@
 /* The paper's variable-structure filter (eqs. 17-31), compiled.
  *
  * A line-by-line transcription of the pure-Python reference in
- * trajscale/filter.py (PyVSFilter.step, _law, _law_y, _descent, _law_bounds,
- * _surrogate, _brake, _bound_flags): the same operations in the same order,
+ * trajscale/_pyvsf.py (PyVSFilter.step, _law, _law_y, _descent, _law_bounds,
+ * _surrogate, _brake; _bound_flags in trajscale/_filter_types.py): the same
+ * operations in the same order,
  * built without floating-point contraction (setup.py passes
  * -ffp-contract=off), so that every step is bit-for-bit the reference's.
  * Where the reference raises inside its law (math.floor or math.ceil of a
@@ -700,7 +701,7 @@ release_rd:
     return result;
 }
 
-/* bound_flags(lo, hi, vlo, vhi) -> int, as trajscale.filter._bound_flags. */
+/* bound_flags(lo, hi, vlo, vhi) -> int, as trajscale._filter_types._bound_flags. */
 static PyObject *
 vsf_bound_flags(PyObject *mod, PyObject *const *args, Py_ssize_t nargs)
 {

@@ -1,7 +1,7 @@
-/* The plant's integrators over one control period (trajscale/plant.py),
+/* The plant's integrators over one control period (trajscale/integrators.py),
  * compiled.
  *
- * A transcription of the pure-Python reference in trajscale/plant.py, in
+ * A transcription of the pure-Python reference in trajscale/integrators.py, in
  * the same order of operations, built without floating-point contraction
  * (setup.py passes -ffp-contract=off):
  *
@@ -48,7 +48,7 @@
 #include <math.h>
 #include <string.h>
 
-/* Codes of dopri, as _DormandPrince._run's in plant.py. */
+/* Codes of dopri, as _DormandPrince._run's in integrators.py. */
 #define DP_OK 0
 #define DP_SPLIT 1 /* an error estimate above the tolerance */
 #define DP_LIMIT 2 /* the velocity saturation could act */
@@ -74,7 +74,7 @@ vec(PyObject *obj, Py_buffer *view, Py_ssize_t n, int writable,
     return 0;
 }
 
-/* plant.py's _clear_of_limits, on the velocities and accelerations at the
+/* integrators.py's _clear_of_limits, on the velocities and accelerations at the
  * two ends of a step of h [s]. */
 static inline int
 clear_of_limits(const double *v0, const double *v1, const double *a0,

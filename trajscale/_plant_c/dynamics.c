@@ -4,10 +4,10 @@
 
 /* Dormand-Prince 5(4): the stage matrix (its last row the fifth-order
  * weights, first same as last) and the difference of the two solutions,
- * as plant.py's _DP_A and _DP_E (the same quotients, rounded the same). */
+ * as integrators.py's _DP_A and _DP_E (the same quotients, rounded the same). */
 static double DP_A[7][7];
 static double DP_E[7];
-/* The weights of the dense output's last term, plant.py's _DP_D. */
+/* The weights of the dense output's last term, integrators.py's _DP_D. */
 static const double DP_D[7] = {
     -12715105075.0 / 11282082432.0, 0.0,
     87487479700.0 / 32700410799.0,  -10690763975.0 / 1880347072.0,
@@ -220,7 +220,7 @@ accel(DynObject *self, const double *q, const double *v, const double *tau,
     return 0;
 }
 
-/* plant.py's _DormandPrince._grid_clear: whether the RK4 of steps steps
+/* integrators.py's _DormandPrince._grid_clear: whether the RK4 of steps steps
  * per period would neither hold nor clip a joint at its grid points within
  * step s of sub (of h [s], from the velocities v0 to v1, its stages in k):
  * the step's dense output (_dense_velocity) strictly inside vgrid at each
@@ -337,7 +337,7 @@ dopri_run(DynObject *self, const double *q, const double *v,
     return code;
 }
 
-/* plant.py's _steps_for: steps per period that bring the estimate err of
+/* integrators.py's _steps_for: steps per period that bring the estimate err of
  * a step of sub per period to half the tolerance. */
 static long
 steps_for(DynObject *self, long sub, double err)
@@ -431,7 +431,7 @@ fail:
 
 /* rk4(q, v, tau, h, steps, vmax, q_out, v_out) -> None
  *
- * plant.py's _rk4: steps classical RK4 steps of h [s]; a joint at its
+ * integrators.py's _rk4: steps classical RK4 steps of h [s]; a joint at its
  * velocity limit vmax (None: no saturation) at the start of a step keeps
  * its acceleration zeroed at every stage while it pushes outward, and the
  * velocities are clipped to the limits after every step.
@@ -530,7 +530,7 @@ PyTypeObject DynType = {
     .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC,
     .tp_doc = "Dynamics(aba, model, data, damping, q_buf, v_buf, tau_buf, "
               "tolerance, friction=None, friction_velocity=None): the plant's period integrators, compiled "
-              "(trajscale.plant).",
+              "(trajscale.integrators).",
     .tp_methods = dyn_methods,
     .tp_init = (initproc)dyn_init,
     .tp_new = PyType_GenericNew,

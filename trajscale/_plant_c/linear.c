@@ -1,6 +1,6 @@
 /* ---------------------------------------------------------------- Linear
  *
- * plant.py's _ExactStep.__call__: the exact period of
+ * integrators.py's _ExactStep.__call__: the exact period of
  * H qddot + F qdot + g = tau (H, g constant) by the period's map
  * [q1; v1] = M [q; v; tau - g], the check that no joint can reach its
  * velocity limit within it (_clear_of_limits on the velocities and on the
@@ -399,7 +399,7 @@ PyTypeObject LinType = {
     .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC,
     .tp_doc = "Linear(hinv, a, g, vmax, maps): the exact period of a "
               "constant-inertia plant, its velocity saturation included, "
-              "compiled (trajscale.plant._ExactStep).",
+              "compiled (trajscale.integrators._ExactStep).",
     .tp_methods = lin_methods,
     .tp_init = (initproc)lin_init,
     .tp_new = PyType_GenericNew,
