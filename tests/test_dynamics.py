@@ -200,7 +200,7 @@ def test_the_estimators_terms_and_bounds_with_friction_by_hand(compiled):
     path = Spline(pts, x_final=1.0)
     est = BoundsEstimator(robot, path, 100.0, 10.0)
     if not compiled:
-        est._use_reference()
+        est._use_py()
     data = robot.new_data()
     for x, xd in ((0.3, 0.0), (0.3, 0.8), (0.7, 1.5)):
         q, dq, ddq = path.evaluate(x)

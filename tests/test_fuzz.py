@@ -9,6 +9,10 @@ devices are in ``tests/test_hostile.py``):
   config of ``configs/`` (generated from the folder): each outcome is a
   :class:`~trajscale.TrajscaleError` naming its key and file, or a config
   whose short closed-loop run has finite metrics;
+* the sweep loader, on random mutations of every sweep of ``configs/sweeps/``
+  (and of the sweep module's example and a sweep of path files): a
+  :class:`~trajscale.ConfigError` naming its key and file, or a sweep whose
+  first and last runs are configs, or errors located in the sweep;
 * ``python -m trajscale run`` on broken copies of a few configs: exit 0 with
   finite metrics in the JSON, or status 2 and one line on stderr;
 * :meth:`VSFilter.step` on extreme and non-finite numbers: a finite command
@@ -133,8 +137,9 @@ OPERATIONS = ["replace"] * 3 + ["scale"] * 3 + ["delete", "add", "resize"]
 
 
 @st.composite
-def mutated(draw, base):
-    """``(data, what)``: a deep copy of ``base`` with 1 to 3 mutations."""
+def mutated(draw, base, names=KEY_NAMES):
+    """``(data, what)``: a deep copy of ``base`` with 1 to 3 mutations; a key
+    a mutation adds is one of ``names``."""
     holder = {"root": copy.deepcopy(base)}
     what = []
     for _ in range(draw(st.integers(1, 3))):
@@ -151,7 +156,7 @@ def mutated(draw, base):
             del parent[key]
             what.append(f"del {path[1:]}")
         elif op == "add" and isinstance(node, dict):
-            name = draw(st.sampled_from(KEY_NAMES))
+            name = draw(st.sampled_from(names))
             node[name] = copy.deepcopy(draw(st.sampled_from(BAD_VALUES)))
             what.append(f"{path[1:]}.{name} = {node[name]!r}"[:120])
         elif op == "resize" and isinstance(node, list):
@@ -338,6 +343,92 @@ def test_extreme_values_the_fuzzing_found_are_errors_or_finite():
     with pytest.raises(ValueError, match="beyond"):  # was a state of 5e293
         f.step(0.0, 0.0, Bounds(1e300, 1e300, 0.0, math.inf))
     assert (f.x, f.x_dot) == (0.0, 0.0)
+
+
+# --------------------------------------------------------------------------
+# The sweep loader
+
+SWEEPS = sorted((configs_dir() / "sweeps").glob("*.yaml"))
+#: Key names a mutation adds to a sweep: the config's, the sweep file's own.
+SWEEP_KEY_NAMES = sorted(
+    set(KEY_NAMES)
+    | set().union(*(_keys(yaml.safe_load(p.read_text())) for p in SWEEPS))
+    | {"set", "zip", "random", "count", "seed", "values", "pass", "max", "min"}
+    | {"range", "linspace", "geomspace", "files", "folder", "pattern", "size"}
+    | {"uniform", "log_uniform", "normal", "integers", "within", "time_law.speed"}
+    | {"path.x_final", "controller.kp[0]", "simulation.noise.seed", "a..b"}
+)
+
+
+def _sweep_examples(tmp_path) -> dict[str, dict]:
+    """Sweeps to mutate: the bundled ones, the module docstring's example
+    (``set`` and ``zip``), and a grid of path files in ``tmp_path``."""
+    from trajscale.sweeps import spec
+
+    out = {p.stem: yaml.safe_load(p.read_text()) for p in SWEEPS}
+    text = spec.__doc__.split(".. code-block:: yaml\n")[1].split("\nThe runs are")[0]
+    out["docstring"] = yaml.safe_load(text)
+    (tmp_path / "paths").mkdir()
+    segment = {"type": "segment", "start": [0.1, 0.0], "end": [0.5, 0.3]}
+    (tmp_path / "paths" / "a.yaml").write_text(yaml.safe_dump(segment))
+    out["path_files"] = {
+        "base": "paper_xy_guard",
+        "grid": {"path": {"folder": "paths", "pattern": "*.yaml"}},
+        "zip": {"path.x_final": {"linspace": [1.0, 2.0, 2]}},
+        "pass": {"e_max": {"max": 0.1}, "t_arrival": None},
+    }
+    return out
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("stem", [p.stem for p in SWEEPS] + ["docstring", "path_files"])
+def test_mutated_sweep_fails_clearly_or_gives_configs(stem, tmp_path):
+    from trajscale import ConfigError
+    from trajscale.sweeps.cases import parse_config
+    from trajscale.sweeps.spec import load_sweep
+
+    base = _sweep_examples(tmp_path)[stem]
+    f = tmp_path / "sweep.yaml"
+    ours = {str(f), str((tmp_path / "paths" / "a.yaml").resolve())}
+
+    @settings(max_examples=40)
+    @given(mutation=mutated(base, SWEEP_KEY_NAMES))
+    def check(mutation):
+        data, what = mutation
+        f.write_text(yaml.safe_dump(data, sort_keys=False))
+        try:
+            sw = load_sweep(f)
+        except ConfigError as exc:
+            assert_sweep_clear(exc, ours, what)
+            return
+        for index in sorted({0, len(sw) - 1}):
+            try:
+                parse_config(sw.config(index), sw.base_source, sw.base_lines)
+            except TrajscaleError as exc:
+                assert_sweep_clear(sw.locate(exc, index), ours, what)
+
+    check()
+
+
+def test_a_sweep_base_too_long_for_a_file_name_is_not_found(tmp_path):
+    """Found by the sweep fuzz: the bundled configs' lookup raised OSError."""
+    from trajscale import ConfigError
+    from trajscale.sweeps.spec import load_sweep
+
+    f = tmp_path / "sweep.yaml"
+    f.write_text(yaml.safe_dump({"base": "1+" * 2000, "grid": {"noise": [1]}}))
+    with pytest.raises(ConfigError, match=r"base: config '1\+1\+") as info:
+        load_sweep(f)
+    assert info.value.key == "base" and info.value.source == str(f)
+
+
+def assert_sweep_clear(exc, ours: set[str], what) -> None:
+    """As :func:`assert_clear`, from the sweep, its path files or a bundled base."""
+    assert exc.key, f"{what}: no key in: {exc}"
+    assert str(exc).isprintable() and "\n" not in str(exc), repr(str(exc))
+    assert one_line(exc.key) in str(exc) and exc.message, (what, str(exc))
+    bundled = str(configs_dir())
+    assert exc.source in ours or str(exc.source).startswith(bundled), (what, str(exc))
 
 
 # --------------------------------------------------------------------------

@@ -35,6 +35,9 @@ def bundled(name: str, folder: Path) -> str | None:
     """
     stem = name[: -len(".yaml")] if name.endswith(".yaml") else name
     path = folder / f"{stem}.yaml"
-    if Path(stem).name == stem and path.is_file():
-        return str(path)
+    try:
+        if Path(stem).name == stem and path.is_file():
+            return str(path)
+    except OSError:  # a name too long for a file name, say
+        pass
     return None

@@ -168,7 +168,7 @@ class BoundsEstimator(_Base):
             self.command = self._command_c
         self.guard = guard
 
-    def _use_reference(self) -> None:
+    def _use_py(self) -> None:
         """Run the pure-Python arithmetic from here on (parity tests)."""
         if self._compiled:
             del self.update, self.terms, self.command

@@ -57,34 +57,32 @@ is scheduled.
 from __future__ import annotations
 
 import copy
-import difflib
 import glob
-import hashlib
 import json
 import math
 import os
-import re
 import zlib
-from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
 from .._numbers import parse_number
 from .._yaml import kind_of as _kind
 from .._yaml import line_of, read_yaml_file
-from ..exceptions import ConfigError, TrajscaleError
+from ..exceptions import ConfigError
 from .cases import parse_config
 from .keys import (
     SPEED_KEY,
     _assign,
     _KeyError,
     _positive_number,
-    configure,
     scaled_time_law,  # noqa: F401 (re-exported: trajscale.sweeps.spec.scaled_time_law)
-    split_key,
 )
+from .schema import _NAME, MAX_CASES, MAX_VALUES, Distribution, GridForm, SweepFile
+from .schema import sweep_error as _sweep_error
+from .sweep import Axis, Origin, Sweep, _under, case_key  # noqa: F401 (re-exported)
 
 __all__ = [
     "DEFAULT_CRITERIA",
@@ -97,10 +95,6 @@ __all__ = [
 
 #: Largest sweep file (and path file) [bytes].
 MAX_SWEEP_BYTES = 256 * 2**10
-#: Most runs a sweep may hold (grid x zip x random count).
-MAX_CASES = 10**7
-#: Most values one ``range``, ``linspace``, ``geomspace`` or file list gives.
-MAX_VALUES = 10**6
 
 #: The checks every run must pass (``pass:`` may change or drop them, with
 #: ``null``): the commanded torque within its limits (to rounding), the
@@ -114,249 +108,6 @@ DEFAULT_CRITERIA: dict[str, tuple[str, float]] = {
     "infeasible_steps": ("max", 0.0),
     "t_arrival": ("max", math.inf),
 }
-
-_TOP_KEYS = {"name", "description", "base", "noise", "set", "grid", "zip", "random"}
-_TOP_KEYS |= {"pass"}
-_GRID_FORMS = {"range", "linspace", "geomspace", "files", "folder"}
-_DISTRIBUTIONS = {"uniform", "log_uniform", "normal", "integers"}
-_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-
-
-@dataclass(frozen=True)
-class Origin:
-    """Where a value of the runs came from, for error messages.
-
-    Attributes:
-        key: The sweep entry (``grid.time_law.speed[2]``).
-        source: The sweep file (or a path file), if any.
-        line: The line in ``source``.
-        file_lines: The key lines of a path file the value was read from.
-        prefix: The config key a path file's own keys sit under (``path``),
-            ``""`` for a partial config.
-    """
-
-    key: str
-    source: str | None = None
-    line: int | None = None
-    file_lines: Mapping[str, int] | None = None
-    prefix: str = ""
-
-
-@dataclass(frozen=True)
-class Axis:
-    """One varied key and its values.
-
-    Attributes:
-        key: The dotted config key (or :data:`SPEED_KEY`).
-        block: ``"grid"``, ``"zip"`` or ``"random"``.
-        assignments: Per value, the ``(key, value)`` pairs it sets: one, or
-            a partial config's sections.
-        labels: Per value, what the results table shows: a number, a
-            string, a file name, JSON for a list.
-        origins: Per value, where it came from.
-    """
-
-    key: str
-    block: str
-    assignments: tuple[tuple[tuple[str, Any], ...], ...]
-    labels: tuple[Any, ...]
-    origins: tuple[Origin, ...]
-
-    def __len__(self) -> int:
-        return len(self.labels)
-
-
-@dataclass(frozen=True, eq=False)
-class Sweep:
-    """A validated sweep file (see the module docstring).
-
-    Attributes:
-        name: The sweep's name (the file's stem by default).
-        description: What it is for.
-        source: The sweep file, or ``None`` for a mapping.
-        base_source: The base config's file (for its relative paths and
-            its lines in errors).
-        base: The base config as a mapping, with ``set`` applied.
-        base_lines: Lines of the base's keys in ``base_source``.
-        noise: Whether the runs add the config's measurement noise.
-        axes: The varied keys: grid, zip, then random.
-        count: Random draws per grid and zip combination (1 without
-            ``random``).
-        criteria: The pass checks, metric -> ``("max" | "min", value)``.
-        lines: Lines of the sweep file's keys.
-    """
-
-    name: str
-    description: str
-    source: str | None
-    base_source: str | None
-    base: Mapping[str, Any]
-    base_lines: Mapping[str, int]
-    noise: bool
-    axes: tuple[Axis, ...]
-    count: int
-    criteria: Mapping[str, tuple[str, float]]
-    fixed: tuple[tuple[str, Any, Origin], ...] = ()
-    lines: Mapping[str, int] = field(default_factory=dict, repr=False)
-
-    # ---- the runs
-
-    def __len__(self) -> int:
-        return math.prod(self._sizes())
-
-    def _sizes(self) -> list[int]:
-        grid = [len(a) for a in self.axes if a.block == "grid"]
-        zips = [len(a) for a in self.axes if a.block == "zip"]
-        return [*grid, zips[0] if zips else 1, self.count]
-
-    @property
-    def columns(self) -> list[str]:
-        """The varied keys, the columns of the results that say what a run is."""
-        return [a.key for a in self.axes]
-
-    def elements(self, index: int) -> list[int]:
-        """Which value of each axis run ``index`` takes."""
-        if not 0 <= index < len(self):
-            raise IndexError(f"run {index} of a sweep of {len(self)}")
-        sizes = self._sizes()
-        picks = []
-        for size in reversed(sizes):
-            picks.append(index % size)
-            index //= size
-        picks.reverse()  # grid axes, then the zip entry, then the draw
-        n_grid = len(sizes) - 2
-        out = []
-        for i, axis in enumerate(self.axes):
-            if axis.block == "grid":
-                out.append(picks[i])
-            elif axis.block == "zip":
-                out.append(picks[n_grid])
-            else:
-                out.append(picks[n_grid + 1])
-        return out
-
-    def values(self, index: int) -> dict[str, Any]:
-        """The varied values of run ``index``, as the results table shows them."""
-        return {
-            a.key: a.labels[e]
-            for a, e in zip(self.axes, self.elements(index), strict=True)
-        }
-
-    def describe(self, index: int, width: int = 200) -> str:
-        """``run 3 of 20: key = value, ...`` for messages."""
-        parts = [f"{k} = {_short(v)}" for k, v in self.values(index).items()]
-        text = f"run {index} of {len(self)}" + (
-            ": " + ", ".join(parts) if parts else ""
-        )
-        return text if len(text) <= width else text[: width - 3] + "..."
-
-    def assignments(self, index: int) -> list[tuple[str, Any]]:
-        """What run ``index`` sets on the base, in order: ``(key, value)``.
-
-        :func:`configure` of the base and these is the run's config (the
-        ``set`` values other than a speed are in the base already).
-        """
-        out = [(k, v) for k, v, _ in self.fixed if k == SPEED_KEY]
-        for axis, e in zip(self.axes, self.elements(index), strict=True):
-            out += axis.assignments[e]
-        return out
-
-    def config(self, index: int) -> dict[str, Any]:
-        """The config mapping of run ``index`` (for ``Config.from_dict``).
-
-        Raises:
-            ConfigError: A key that cannot be set (an index beyond a list, a
-                key under a number), naming the sweep entry.
-        """
-        try:
-            return configure(self.base, self.assignments(index))
-        except _KeyError as exc:
-            origins = [o for k, _, o in self.fixed if k == SPEED_KEY]
-            for axis, e in zip(self.axes, self.elements(index), strict=True):
-                origins += [axis.origins[e]] * len(axis.assignments[e])
-            origin = origins[exc.position]
-            raise self._error(origin, exc.key, exc.message, index) from None
-
-    def key(self, index: int) -> str:
-        """The stable key of run ``index``: a hash of its whole config.
-
-        The same run (same config, same noise option) has the same key in
-        every sweep, process and machine; a change to the base, ``set`` or
-        the values gives another.
-        """
-        return case_key(self.config(index), self.noise)
-
-    def origins(self, index: int) -> list[tuple[str, Origin]]:
-        """``(config key, origin)`` of every value run ``index`` sets."""
-        out = [(k, o) for k, _, o in self.fixed]
-        for axis, e in zip(self.axes, self.elements(index), strict=True):
-            out += [(k, axis.origins[e]) for k, _ in axis.assignments[e]]
-        return out
-
-    def locate(self, exc: TrajscaleError, index: int) -> TrajscaleError:
-        """``exc`` (from run ``index``'s config) located in the sweep.
-
-        An error about a key the sweep sets (or under one) names the sweep
-        entry's file and line, or the path file's; any other keeps the base
-        config's. The message says which run.
-        """
-        k = exc.key or ""
-        found = None
-        for key, origin in self.origins(index):
-            if _under(k, key) and (found is None or len(key) >= len(found[0])):
-                found = (key, origin)
-        if found is None:
-            found = next(
-                ((key, o) for key, o in self.origins(index) if _under(key, k) and k),
-                None,
-            )
-        source, line = exc.source, exc.line
-        if found is not None:
-            key, origin = found
-            source, line = origin.source, origin.line
-            if origin.file_lines is not None:
-                rel = k[len(origin.prefix) :].lstrip(".") if origin.prefix else k
-                line = line_of(origin.file_lines, rel) or 1
-        message = f"{exc.message} ({self.describe(index)})"
-        return type(exc)(message, key=exc.key, source=source, line=line, hint=exc.hint)
-
-    def _error(self, origin: Origin, key: str, message: str, index: int) -> ConfigError:
-        return ConfigError(
-            f"{message} ({self.describe(index)})",
-            key=key,
-            source=origin.source,
-            line=origin.line,
-        )
-
-    def cases(self, limit: int | None = None) -> Iterator[int]:
-        """The run indices, the first ``limit`` only if given."""
-        n = len(self) if limit is None else min(limit, len(self))
-        return iter(range(n))
-
-
-def case_key(config: Mapping[str, Any], noise: bool) -> str:
-    """A 16-hex-digit hash of a run's config and noise option."""
-    text = json.dumps(
-        {"config": config, "noise": bool(noise)},
-        sort_keys=True,
-        separators=(",", ":"),
-        default=str,
-    )
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def _under(key: str, parent: str) -> bool:
-    """Whether dotted ``key`` is ``parent`` or inside it."""
-    return key == parent or key.startswith((parent + ".", parent + "["))
-
-
-def _short(value: Any, width: int = 40) -> str:
-    text = f"{value:.6g}" if isinstance(value, float) else str(value)
-    return text if len(text) <= width else text[: width - 3] + "..."
-
-
-# --------------------------------------------------------------------------
-# Loading
 
 
 def load_sweep(spec: Any) -> Sweep:
@@ -415,6 +166,14 @@ def read_yaml(path: str, what: str) -> tuple[Any, dict[str, int]]:
 
 
 class _Loader:
+    """The sweep of a file checked by :class:`~trajscale.sweeps.schema.SweepFile`.
+
+    What the schema cannot see is checked here, naming the key and line:
+    the base config, the keys ``set`` assigns, the speeds, the files of
+    ``files`` and ``folder``, the draws, the lengths of ``zip`` and the
+    number of runs.
+    """
+
     def __init__(self, source: str | None, lines: Mapping[str, int]):
         self.source = source
         self.lines = lines
@@ -432,114 +191,46 @@ class _Loader:
     def origin(self, key: str) -> Origin:
         return Origin(key=key, source=self.source, line=line_of(self.lines, key))
 
-    def mapping(self, value, key: str, allowed=None, required=()) -> Mapping:
-        if not isinstance(value, Mapping):
-            raise self.error(key or "sweep", f"expected a mapping, got {_kind(value)}")
-        if allowed is not None:
-            for k in value:
-                if not isinstance(k, str) or k not in allowed:
-                    close = difflib.get_close_matches(str(k), sorted(allowed), n=1)
-                    raise self.error(
-                        f"{key}.{k}" if key else str(k),
-                        "unknown key",
-                        hint=f"did you mean '{close[0]}'?"
-                        if close
-                        else "valid keys: " + ", ".join(sorted(allowed)),
-                    )
-        for k in required:
-            if k not in value:
-                raise self.error(
-                    f"{key}.{k}" if key else k,
-                    "missing",
-                    hint=f"add '{k}' to the {key or 'sweep'}",
-                )
-        return value
-
-    def number(self, value, key: str) -> float:
-        try:
-            v = parse_number(value)
-        except ValueError as exc:
-            raise self.error(key, str(exc)) from None
-        if not math.isfinite(v):
-            raise self.error(key, f"must be finite, got {value!r}")
-        return v
-
-    def integer(self, value, key: str, low: int, high: int) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(key, f"expected an integer, got {_kind(value)}")
-        if not low <= value <= high:
-            raise self.error(
-                key, f"expected an integer from {low} to {high}, got {value}"
-            )
-        return value
-
-    def config_key(self, key: Any, where: str) -> str:
-        try:
-            if not isinstance(key, str):
-                raise ValueError(f"expected a dotted config key, got {_kind(key)}")
-            split_key(key)
-        except ValueError as exc:
-            raise self.error(f"{where}.{key}", str(exc)) from None
-        return key
-
-    # ---- the file
-
     def sweep(self, data) -> Sweep:
-        data = self.mapping(data, "", _TOP_KEYS, ("base",))
-        if not any(k in data for k in ("grid", "zip", "random")):
-            raise self.error(
-                "grid",
-                "nothing varies",
-                hint="give a grid, a zip or random values (trajscale run runs "
-                "one config)",
-            )
-        base_source, base, base_lines = self.base(data["base"])
-        noise = data.get("noise", False)
-        if not isinstance(noise, bool):
-            raise self.error("noise", f"expected true or false, got {noise!r}")
+        try:
+            file = SweepFile.model_validate(data)
+        except ValidationError as exc:
+            raise _sweep_error(exc, self.source, self.lines) from None
+        base_source, base, base_lines = self.base(file.base)
         fixed = []
         base = copy.deepcopy(base)
-        if "set" in data:
-            for k, v in self.mapping(data["set"], "set").items():
-                key = self.config_key(k, "set")
-                origin = self.origin(f"set.{key}")
-                if key != SPEED_KEY:
-                    try:
-                        _assign(base, key, copy.deepcopy(v))
-                    except _KeyError as exc:
-                        raise self.error(f"set.{key}", str(exc)) from None
-                else:
-                    self.speed(v, f"set.{key}")
-                fixed.append((key, v, origin))
-        axes: list[Axis] = []
-        if "grid" in data:
-            for k, v in self.mapping(data["grid"], "grid").items():
-                axes.append(self.listed(self.config_key(k, "grid"), v, "grid"))
-        if "zip" in data:
-            zipped = []
-            for k, v in self.mapping(data["zip"], "zip").items():
-                zipped.append(self.listed(self.config_key(k, "zip"), v, "zip"))
-            lengths = {len(a) for a in zipped}
-            if len(lengths) > 1:
-                sizes = ", ".join(f"{a.key}: {len(a)}" for a in zipped)
-                raise self.error(
-                    "zip",
-                    f"lists of different lengths ({sizes})",
-                    hint="zip "
-                    "takes its lists together, entry by entry: give them one length",
-                )
-            axes += zipped
+        for key, v in (file.set or {}).items():
+            origin = self.origin(f"set.{key}")
+            if key != SPEED_KEY:
+                try:
+                    _assign(base, key, copy.deepcopy(v))
+                except _KeyError as exc:
+                    raise self.error(f"set.{key}", str(exc)) from None
+            else:
+                self.speed(v, f"set.{key}")
+            fixed.append((key, v, origin))
+        axes = [self.listed(k, v, "grid") for k, v in (file.grid or {}).items()]
+        zipped = [self.listed(k, v, "zip") for k, v in (file.zip or {}).items()]
+        if len({len(a) for a in zipped}) > 1:
+            sizes = ", ".join(f"{a.key}: {len(a)}" for a in zipped)
+            raise self.error(
+                "zip",
+                f"lists of different lengths ({sizes})",
+                hint="zip "
+                "takes its lists together, entry by entry: give them one length",
+            )
+        axes += zipped
         count = 1
-        if "random" in data:
-            count, drawn = self.random(data["random"])
-            axes += drawn
+        if file.random is not None:
+            count = file.random.count
+            axes += self.random(file.random.values, count, file.random.seed)
         keys = [a.key for a in axes]
         for i, k in enumerate(keys):
             block = axes[i].block
             where = f"random.values.{k}" if block == "random" else f"{block}.{k}"
             if k in keys[:i]:
                 raise self.error(where, "varied twice")
-            if not noise and _under(k, "simulation.noise"):
+            if not file.noise and _under(k, "simulation.noise"):
                 raise self.error(
                     where,
                     "varies the measurement noise, but the runs have none",
@@ -552,26 +243,27 @@ class _Loader:
                 "grid",
                 f"{total:.3g} runs, more than the {MAX_CASES:.0e} a sweep may hold",
             )
-        name = data.get("name")
+        name = file.name
         if name is None:
-            name = (
-                os.path.splitext(os.path.basename(self.source))[0]
-                if self.source
-                else "sweep"
-            )
-        elif not isinstance(name, str) or not name.strip():
-            raise self.error("name", f"expected a non-empty string, got {name!r}")
+            stem = os.path.basename(self.source) if self.source else "sweep"
+            name = os.path.splitext(stem)[0]
+        criteria = dict(DEFAULT_CRITERIA)
+        for metric, check in (file.pass_ or {}).items():
+            if check is None:
+                criteria.pop(metric, None)
+            else:
+                criteria[metric] = check
         return Sweep(
             name=name,
-            description=str(data.get("description", "")),
+            description=str(file.description),
             source=self.source,
             base_source=base_source,
             base=base,
             base_lines=base_lines,
-            noise=noise,
+            noise=file.noise,
             axes=tuple(axes),
             count=count,
-            criteria=self.criteria(data.get("pass", {})),
+            criteria=criteria,
             fixed=tuple(fixed),
             lines=dict(self.lines),
         )
@@ -623,119 +315,41 @@ class _Loader:
 
     # ---- grid and zip values
 
-    def listed(self, key: str, value, block: str) -> Axis:
+    def listed(self, key: str, value: list | GridForm, block: str) -> Axis:
         where = f"{block}.{key}"
         if isinstance(value, list):
-            if not value:
-                raise self.error(where, "an empty list: nothing to run")
-            values = value
-            origins = [self.origin(f"{where}[{i}]") for i in range(len(values))]
-            return self.axis(key, block, values, origins, where)
-        if not isinstance(value, Mapping):
-            raise self.error(
-                where,
-                "expected a list of values or one of "
-                f"{{{', '.join(sorted(_GRID_FORMS))}}}, got {_kind(value)}",
-                hint="a single value goes under 'set'",
-            )
-        forms = [k for k in value if k in _GRID_FORMS]
-        if len(forms) != 1:
-            allowed = _GRID_FORMS | {"pattern"}
-            self.mapping(value, where, allowed)
-            raise self.error(
-                where,
-                "give exactly one of " + ", ".join(sorted(_GRID_FORMS)),
-            )
-        form = forms[0]
-        if form in ("files", "folder"):
-            self.mapping(
-                value,
-                where,
-                {"files", "folder", "pattern"}
-                - {{"files": "folder", "folder": "files"}[form]},
-            )
-            return self.files(key, block, value, form, where)
-        self.mapping(value, where, {form})
-        args = value[form]
-        fkey = f"{where}.{form}"
-        if not isinstance(args, list):
-            raise self.error(fkey, f"expected a list of numbers, got {_kind(args)}")
-        if form == "range":
-            if not 1 <= len(args) <= 3:
-                raise self.error(
-                    fkey, "expected [stop], [start, stop] or [start, stop, step]"
-                )
-            ints = [
-                self.integer(a, f"{fkey}[{i}]", -(2**62), 2**62)
-                for i, a in enumerate(args)
-            ]
-            if len(ints) == 3 and ints[2] == 0:
-                raise self.error(fkey, "a step of 0")
-            r = range(*ints)
-            if not 0 < len(r) <= MAX_VALUES:
-                raise self.error(fkey, f"{len(r)} values (give 1 to {MAX_VALUES:.0e})")
-            values = list(r)
-        else:
-            if len(args) != 3:
-                raise self.error(
-                    fkey, f"expected [first, last, count], got {len(args)} values"
-                )
-            a = self.number(args[0], f"{fkey}[0]")
-            b = self.number(args[1], f"{fkey}[1]")
-            n = self.integer(args[2], f"{fkey}[2]", 1, MAX_VALUES)
-            if form == "geomspace" and not (a > 0 and b > 0):
-                raise self.error(fkey, "geomspace needs first and last > 0")
-            space = np.linspace if form == "linspace" else np.geomspace
-            values = space(a, b, n).tolist()
-        origin = self.origin(where)
-        return self.axis(key, block, values, [origin] * len(values), where)
+            origins = [self.origin(f"{where}[{i}]") for i in range(len(value))]
+            return self.axis(key, block, value, origins)
+        if value.form in ("files", "folder"):
+            return self.files(key, block, value, where)
+        values = getattr(value, value.form)  # the schema gave the numbers
+        return self.axis(key, block, values, [self.origin(where)] * len(values))
 
-    def axis(self, key, block, values, origins, where) -> Axis:
+    def axis(self, key, block, values, origins) -> Axis:
         if key == SPEED_KEY:
             for i, v in enumerate(values):
                 self.speed(v, origins[i].key)
-        labels = _labels(values)
         return Axis(
             key=key,
             block=block,
             assignments=tuple(((key, v),) for v in values),
-            labels=tuple(labels),
+            labels=tuple(_labels(values)),
             origins=tuple(origins),
         )
 
-    def files(
-        self, key: str, block: str, value: Mapping, form: str, where: str
-    ) -> Axis:
-        fkey = f"{where}.{form}"
-        pattern = value.get("pattern", "*.yaml")
-        if not isinstance(pattern, str) or not pattern:
-            raise self.error(
-                f"{where}.pattern", f"expected a file pattern, got {pattern!r}"
-            )
-        if form == "folder":
-            folder = value["folder"]
-            if not isinstance(folder, str) or not folder:
-                raise self.error(fkey, f"expected a folder, got {_kind(folder)}")
-            full = os.path.join(self.folder, os.path.expanduser(folder))
+    def files(self, key: str, block: str, value: GridForm, where: str) -> Axis:
+        fkey = f"{where}.{value.form}"
+        pattern = value.pattern or "*.yaml"
+        if value.form == "folder":
+            full = os.path.join(self.folder, os.path.expanduser(value.folder))
             if not os.path.isdir(full):
                 raise self.error(fkey, f"no folder {full}")
             found = sorted(glob.glob(os.path.join(glob.escape(full), pattern)))
             if not found:
                 raise self.error(fkey, f"no file matches {pattern} in {full}")
         else:
-            items = value["files"]
-            if isinstance(items, str):
-                items = [items]
-            if not isinstance(items, list) or not items:
-                raise self.error(
-                    fkey, f"expected a list of files or patterns, got {_kind(items)}"
-                )
             found = []
-            for i, item in enumerate(items):
-                if not isinstance(item, str) or not item:
-                    raise self.error(
-                        f"{fkey}[{i}]", f"expected a file, got {_kind(item)}"
-                    )
+            for i, item in enumerate(value.files):
                 full = os.path.join(self.folder, os.path.expanduser(item))
                 if glob.has_magic(item):
                     matched = sorted(glob.glob(full))
@@ -752,7 +366,6 @@ class _Loader:
         assignments, labels, origins = [], [], []
         for path in found:
             data, lines = read_yaml(path, "file")
-            shown = os.path.relpath(path, self.folder)
             if top and isinstance(data, Mapping) and key in data:  # a partial config
                 for k in data:
                     if not isinstance(k, str) or not _NAME.fullmatch(k):
@@ -768,7 +381,7 @@ class _Loader:
                 origins.append(
                     Origin(key=where, source=path, file_lines=lines, prefix=key)
                 )
-            labels.append(shown)
+            labels.append(os.path.relpath(path, self.folder))
         return Axis(
             key=key,
             block=block,
@@ -779,18 +392,9 @@ class _Loader:
 
     # ---- random values
 
-    def random(self, value) -> tuple[int, list[Axis]]:
-        value = self.mapping(
-            value, "random", {"count", "seed", "values"}, ("count", "values")
-        )
-        count = self.integer(value["count"], "random.count", 1, MAX_CASES)
-        seed = self.integer(value.get("seed", 0), "random.seed", 0, 2**63 - 1)
-        values = self.mapping(value["values"], "random.values")
-        if not values:
-            raise self.error("random.values", "no values to draw")
+    def random(self, values: Mapping[str, Distribution], count: int, seed: int):
         axes = []
-        for k, dist in values.items():
-            key = self.config_key(k, "random.values")
+        for key, dist in values.items():
             where = f"random.values.{key}"
             draws = self.draw(dist, where, count, seed, key)
             if key == SPEED_KEY:
@@ -799,83 +403,41 @@ class _Loader:
                         raise self.error(
                             where, f"draws a speed of {v:g}: speeds must be > 0"
                         )
-            origin = self.origin(where)
             axes.append(
                 Axis(
                     key=key,
                     block="random",
                     assignments=tuple(((key, v),) for v in draws),
                     labels=tuple(_labels(draws)),
-                    origins=(origin,) * count,
+                    origins=(self.origin(where),) * count,
                 )
             )
-        return count, axes
+        return axes
 
-    def draw(self, dist, where: str, count: int, seed: int, key: str) -> list:
-        dist = self.mapping(dist, where, _DISTRIBUTIONS | {"size", "within"})
-        kinds = [k for k in dist if k in _DISTRIBUTIONS]
-        if len(kinds) != 1:
-            raise self.error(
-                where, "give exactly one of " + ", ".join(sorted(_DISTRIBUTIONS))
-            )
-        kind = kinds[0]
-        dkey = f"{where}.{kind}"
-        args = dist[kind]
-        if not isinstance(args, list) or len(args) != 2:
-            what = "[mean, std]" if kind == "normal" else "[low, high]"
-            raise self.error(dkey, f"expected {what}, got {_kind(args)}")
-        size = None
-        if "size" in dist:
-            size = self.integer(dist["size"], f"{where}.size", 1, 1000)
-        shape = (count,) if size is None else (count, size)
-        total = count * (size or 1)
+    def draw(self, dist: Distribution, where: str, count: int, seed: int, key: str):
+        shape = (count,) if dist.size is None else (count, dist.size)
+        total = count * (dist.size or 1)
         if total > MAX_CASES:
             raise self.error(
                 where, f"{total:.3g} numbers to draw, more than {MAX_CASES:.0e}"
             )
-        if "within" in dist and kind != "normal":
-            raise self.error(
-                f"{where}.within", "only for normal (the others are bounded)"
-            )
         # Each key its own stream: adding a key leaves the others' draws.
         rng = np.random.default_rng([seed, zlib.crc32(key.encode())])
-        if kind == "integers":
-            lo = self.integer(args[0], f"{dkey}[0]", -(2**62), 2**62)
-            hi = self.integer(args[1], f"{dkey}[1]", -(2**62), 2**62)
-            if hi < lo:
-                raise self.error(dkey, f"high {hi} below low {lo}")
-            drawn = rng.integers(lo, hi, size=shape, endpoint=True)
+        a, b = dist.args
+        if dist.kind == "integers":
+            drawn = rng.integers(a, b, size=shape, endpoint=True)
+        elif dist.kind == "uniform":
+            drawn = rng.uniform(a, b, size=shape)
+        elif dist.kind == "log_uniform":
+            drawn = np.exp(rng.uniform(math.log(a), math.log(b), size=shape))
         else:
-            a = self.number(args[0], f"{dkey}[0]")
-            b = self.number(args[1], f"{dkey}[1]")
-            if kind == "uniform":
-                if not b > a:
-                    raise self.error(dkey, f"high {b:g} must be above low {a:g}")
-                drawn = rng.uniform(a, b, size=shape)
-            elif kind == "log_uniform":
-                if not (0 < a < b):
-                    raise self.error(
-                        dkey, f"expected 0 < low < high, got [{a:g}, {b:g}]"
-                    )
-                drawn = np.exp(rng.uniform(math.log(a), math.log(b), size=shape))
-            else:
-                if not b >= 0:
-                    raise self.error(
-                        f"{dkey}[1]", f"a standard deviation >= 0, got {b:g}"
-                    )
-                drawn = rng.normal(a, b, size=shape)
-                if "within" in dist:
-                    drawn = self.truncated(rng, drawn, a, b, dist["within"], where)
+            drawn = rng.normal(a, b, size=shape)
+            if dist.within is not None:
+                drawn = self.truncated(rng, drawn, a, b, dist.within, where)
         return drawn.tolist()
 
     def truncated(self, rng, drawn, mean, std, within, where) -> np.ndarray:
-        wkey = f"{where}.within"
-        if not isinstance(within, list) or len(within) != 2:
-            raise self.error(wkey, f"expected [low, high], got {_kind(within)}")
-        lo = self.number(within[0], f"{wkey}[0]")
-        hi = self.number(within[1], f"{wkey}[1]")
-        if not hi > lo:
-            raise self.error(wkey, f"high {hi:g} must be above low {lo:g}")
+        lo, hi = (parse_number(v) for v in within)  # checked by the schema
         out = drawn.copy()
         for _ in range(1000):
             bad = (out < lo) | (out > hi)
@@ -883,39 +445,10 @@ class _Loader:
                 return out
             out[bad] = rng.normal(mean, std, size=int(bad.sum()))
         raise self.error(
-            wkey,
+            f"{where}.within",
             f"[{lo:g}, {hi:g}] holds almost none of normal({mean:g}, {std:g})",
             hint="widen it, or draw uniform values",
         )
-
-    # ---- pass checks
-
-    def criteria(self, value) -> dict[str, tuple[str, float]]:
-        out = dict(DEFAULT_CRITERIA)
-        for k, v in self.mapping(value, "pass").items():
-            key = f"pass.{k}"
-            if not isinstance(k, str) or not _NAME.fullmatch(k):
-                raise self.error(key, "expected a metric's name")
-            if v is None:
-                out.pop(k, None)
-            elif isinstance(v, Mapping):
-                v = self.mapping(v, key, {"max", "min"})
-                if len(v) != 1:
-                    raise self.error(key, "give max or min")
-                ((bound, limit),) = v.items()
-                out[k] = (bound, self.bound(limit, f"{key}.{bound}"))
-            else:
-                out[k] = ("max", self.bound(v, key))
-        return out
-
-    def bound(self, value, key: str) -> float:
-        try:
-            v = parse_number(value)
-        except ValueError as exc:
-            raise self.error(key, str(exc)) from None
-        if v != v:
-            raise self.error(key, "NaN is no bound")
-        return v
 
 
 def _labels(values: list) -> list:
