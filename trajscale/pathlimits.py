@@ -270,6 +270,48 @@ class PathLimits:
         """The bounds at grid point ``i``, in a form cheap to evaluate often."""
         return _Node(self, self.table[i])
 
+    def packed_nodes(self) -> np.ndarray:
+        """Every grid point's :meth:`node`, packed for the compiled pre-pass.
+
+        Shape ``(grid + 1, n, 19)``: per joint four families, torque (5
+        numbers: kind, bound, the ratios of ``B, G, F``), acceleration (3:
+        kind, bound, ``d2``), jerk (4: kind, bound, ``3 d2, d3``) and torque
+        rate (7: kind, bound, ``A' + 2 B, F, B', F', G'``). ``kind`` is 0 (no
+        limit), 1 (live: ``L = limit / |coef|`` and the drifts over
+        ``coef``, as :class:`_Node` computes them) or 2 (dead: the limit and
+        the raw drifts). Read by ``trajscale._jerk.viable_layer``.
+        """
+        d1, d2, d3, A, B, G, F, Ap, Bp, Gp, Fp = (
+            self.table[:, k] for k in range(11)
+        )
+        plan = self.plan
+        families = (
+            (True, A, plan["tau"], (B, G, F)),
+            (self._has_acc, d1, plan["acc"], (d2,)),
+            (self._has_jerk, d1, plan["jerk"], (3.0 * d2, d3)),
+            (self._has_rate, A, plan["rate"], (Ap + 2.0 * B, F, Bp, Fp, Gp)),
+        )
+        cols = []
+        for present, coef, limit, drifts in families:
+            kind = np.zeros(coef.shape)
+            bound = np.zeros(coef.shape)
+            ratios = [np.zeros(coef.shape) for _ in drifts]
+            if present and coef.size:
+                limited = np.isfinite(limit)[None, :]
+                mag = np.abs(coef)
+                live = limited & (mag > _ZERO * mag.max(axis=1, keepdims=True))
+                dead = limited & ~live
+                kind = np.where(live, 1.0, np.where(dead, 2.0, 0.0))
+                lim = np.broadcast_to(limit, coef.shape)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    bound = np.where(live, lim / mag, np.where(dead, lim, 0.0))
+                    ratios = [
+                        np.where(live, d / coef, np.where(dead, d, 0.0))
+                        for d in drifts
+                    ]
+            cols += [kind, bound, *ratios]
+        return np.ascontiguousarray(np.stack(cols, axis=-1), dtype=float)
+
     def joint_quantities(self, x, v, a, j) -> dict[str, np.ndarray]:
         """Joint velocity, acceleration, jerk, torque and torque rate.
 

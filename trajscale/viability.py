@@ -36,12 +36,16 @@ import weakref
 
 import numpy as np
 
+from ._compiled import kernel
 from .exceptions import InfeasibleError
 from .pathlimits import LimitMargins, PathLimits
 
 __all__ = ["PathJerkLimits", "ViableSet"]
 
 _BIG = 1e300
+#: The compiled layer of the programme (``trajscale._jerk.viable_layer``,
+#: :meth:`ViableSet._layer` element for element), or ``None``.
+_jerk = kernel("_jerk")
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
@@ -173,11 +177,15 @@ class ViableSet:
             self.v_top[i] = top
             self.lo[i] = [r[0] for r in rows]
             self.hi[i] = [r[1] for r in rows]
+        packed = lim.packed_nodes() if _jerk is not None else None
         for i in range(self._zone - 1, -1, -1):
             nxt = (self.v_top[i + 1], self.lo[i + 1], self.hi[i + 1])
             cap = float(lim.velocity_cap[i])
             v_rows = self.rho * cap
-            node, node_next = lim.node(i), lim.node(i + 1)
+            if packed is None:
+                node, node_next = lim.node(i), lim.node(i + 1)
+            else:
+                node, node_next = packed[i], packed[i + 1]
             lo, hi = self._layer(node, node_next, v_rows, nxt, cap)
             ok = lo <= hi
             if not ok[0]:
@@ -218,7 +226,15 @@ class ViableSet:
         ``c0``, ``c1``: coefficient tables at this grid point and the next;
         ``nxt``: the next grid point's ``(v_top, lo, hi)``; ``cap``: the
         velocity cap here. Non-viable rows get ``lo = +BIG``, ``hi = -BIG``.
+        ``c0``, ``c1`` packed (:meth:`~trajscale.pathlimits.PathLimits.
+        packed_nodes`): the compiled layer, the same numbers.
         """
+        if isinstance(c0, np.ndarray):
+            top, lo, hi = nxt
+            lo, hi = _jerk.viable_layer(
+                c0, c1, v, lo, hi, self._frac, float(top), float(cap), self.limits.dx
+            )
+            return np.array(lo), np.array(hi)
         lim = self.limits
         dx = lim.dx
         a_lo, a_hi = c0.acceleration(v)

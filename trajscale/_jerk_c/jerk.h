@@ -21,6 +21,8 @@
  *   shield.c   _viable, _admissible and _shield
  *   nominal.c  _nominal and _nominal_velocity, through Ruckig's objects
  *   step.c     JerkCore: the filter's state and its step
+ *   viable.c   viable_layer: one layer of the viable-set programme
+ *              (trajscale.viability.ViableSet._layer), for the pre-pass
  *   module.c   the module: configure, stop_distance, the interned names
  *   floats.h   Python's float semantics (math.sqrt, ** and int()'s errors)
  * and this header the types and functions they share.
@@ -155,6 +157,9 @@ int nominal_velocity(Jerk *f, double v_target, double a_target, double a_lo, dou
                      double j_lo, double j_hi, double *s);
 int nominal(Jerk *f, double r, double r_dot, double r_ddot, double v_max, double a_lo,
             double a_hi, double j_lo, double j_hi, double *s);
+
+/* viable.c: one layer of the viable-set programme (ViableSet._layer). */
+PyObject *viable_layer(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
 
 /* module.c */
 extern PyObject *fallback_step; /* PyJerkFilter.step */
