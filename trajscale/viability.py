@@ -177,24 +177,34 @@ class ViableSet:
             self.v_top[i] = top
             self.lo[i] = [r[0] for r in rows]
             self.hi[i] = [r[1] for r in rows]
-        packed = lim.packed_nodes() if _jerk is not None else None
+        if _jerk is not None:  # the loop below, compiled
+            found = _jerk.viable_run(
+                lim.packed_nodes(),
+                np.ascontiguousarray(lim.velocity_cap, dtype=float),
+                self.rho,
+                self._frac,
+                self.v_top,
+                self.lo,
+                self.hi,
+                self._zone,
+                float(lim.dx),
+            )
+            if isinstance(found, int):
+                raise _cannot_follow(lim, found)
+            shape = self.lo.shape
+            self.v_top = np.array(found[0])
+            self.lo = np.array(found[1]).reshape(shape)
+            self.hi = np.array(found[2]).reshape(shape)
+            return
         for i in range(self._zone - 1, -1, -1):
             nxt = (self.v_top[i + 1], self.lo[i + 1], self.hi[i + 1])
             cap = float(lim.velocity_cap[i])
             v_rows = self.rho * cap
-            if packed is None:
-                node, node_next = lim.node(i), lim.node(i + 1)
-            else:
-                node, node_next = packed[i], packed[i + 1]
+            node, node_next = lim.node(i), lim.node(i + 1)
             lo, hi = self._layer(node, node_next, v_rows, nxt, cap)
             ok = lo <= hi
             if not ok[0]:
-                raise InfeasibleError(
-                    f"the path cannot be followed within the limits near "
-                    f"x = {lim.xs[i]:.6g} (of {lim.x_final:.6g}), even slowly",
-                    key="path",
-                    hint="check the path against gravity and the torque limits",
-                )
+                raise _cannot_follow(lim, i)
             if ok.all():
                 self.v_top[i], self.lo[i], self.hi[i] = cap, lo, hi
                 continue
@@ -314,6 +324,16 @@ class ViableSet:
             else:
                 lo = np.where(edge, at, lo)
         return lo, hi
+
+
+def _cannot_follow(lim: PathLimits, i: int) -> InfeasibleError:
+    """The error of a grid point ``i`` where not even rest is viable."""
+    return InfeasibleError(
+        f"the path cannot be followed within the limits near "
+        f"x = {lim.xs[i]:.6g} (of {lim.x_final:.6g}), even slowly",
+        key="path",
+        hint="check the path against gravity and the torque limits",
+    )
 
 
 class _EndApproach:

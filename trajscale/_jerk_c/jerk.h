@@ -160,6 +160,8 @@ int nominal(Jerk *f, double r, double r_dot, double r_ddot, double v_max, double
 
 /* viable.c: one layer of the viable-set programme (ViableSet._layer). */
 PyObject *viable_layer(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
+/* viable.c: ViableSet._run's loop over the grid points. */
+PyObject *viable_run(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
 
 /* module.c */
 extern PyObject *fallback_step; /* PyJerkFilter.step */

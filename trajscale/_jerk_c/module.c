@@ -30,6 +30,10 @@ static PyMethodDef module_methods[] = {
     {"viable_layer", (PyCFunction)(void (*)(void))viable_layer, METH_FASTCALL,
      "viable_layer(node, node_next, v, next_lo, next_hi, frac, next_top, cap, dx) "
      "-> (lo, hi) (trajscale.viability.ViableSet._layer)."},
+    {"viable_run", (PyCFunction)(void (*)(void))viable_run, METH_FASTCALL,
+     "viable_run(packed, cap, rho, frac, v_top, lo, hi, zone, dx) -> (v_top, lo, "
+     "hi) flat lists, or the grid point where the path cannot be followed "
+     "(trajscale.viability.ViableSet._run's loop)."},
     {NULL},
 };
 
