@@ -40,18 +40,27 @@ import contextlib
 import enum
 import math
 import weakref
-from typing import Protocol
 
 from ._compiled import kernel
 from .filter import flag_names
+from .jerklimits import (
+    ConstantJerkLimits,
+    JerkKernelSetup,
+    JerkLimits,
+    LocalLimits,
+    stop_distance,
+)
 
 __all__ = [
     "IMPLEMENTATION",
     "ConstantJerkLimits",
     "JerkFilter",
+    "JerkKernelSetup",
     "JerkLimits",
     "JerkStatus",
+    "LocalLimits",
     "PyJerkFilter",
+    "stop_distance",
 ]
 
 _jerk = kernel("_jerk")
@@ -111,58 +120,6 @@ class _Bits:
 for _flag in JerkStatus:
     setattr(_Bits, _flag.name, int(_flag))
 _Bits.INFEASIBLE = int(JerkStatus.INFEASIBLE)
-
-
-class LocalLimits(Protocol):
-    """The bounds at one path position (see :meth:`JerkLimits.local`).
-
-    Attributes:
-        velocity_bound: ``xdot+`` [path units/s].
-        velocity_slope: ``d xdot+ / dx`` [1/s].
-    """
-
-    velocity_bound: float
-    velocity_slope: float
-
-    def acceleration_bounds(self, v: float) -> tuple[float, float]:
-        """``[U-, U+]`` at path velocity ``v`` [path units/s^2]."""
-
-    def jerk_bounds(self, v: float, a: float) -> tuple[float, float]:
-        """``[J-, J+]`` at ``(v, a)`` [path units/s^3]."""
-
-
-class JerkLimits(Protocol):
-    """The bounds a :class:`JerkFilter` works within (units as the module).
-
-    Attributes:
-        x_final: End of the path [path units]; the filter stops there.
-        end_zone: ``None``, or ``(x_start, bounds)``: from ``x_start`` on,
-            the filter stops by its nominal law within the constant
-            ``bounds`` (a :class:`ConstantJerkLimits`), whose viable set
-            :meth:`viable` is there.
-        jerk_reserve: Fraction of the jerk bounds the viable set leaves
-            unused; the nominal law plans without it as well, and only the
-            shield, catching up, uses the whole bounds.
-    """
-
-    x_final: float
-    end_zone: tuple[float, ConstantJerkLimits] | None
-    #: Fraction of the jerk bounds the viable set leaves for the filter's
-    #: period-long steps; the nominal law plans without it too.
-    jerk_reserve: float
-
-    def local(self, x: float) -> LocalLimits:
-        """The per-period bounds at ``x``."""
-
-    def viable(self, x: float, v: float) -> tuple[float, float]:
-        """Viable accelerations at ``(x, v)`` [path units/s^2].
-
-        From ``(x, v, a)`` with ``a`` inside, every bound can be held up to
-        a stop at ``x_final``; ``lo > hi`` where none is.
-        """
-
-    def viable_velocity(self, x: float) -> float:
-        """The largest viable path velocity at ``x`` [path units/s]."""
 
 
 class PyJerkFilter:
@@ -599,233 +556,59 @@ def _stops_in(state, zone: ConstantJerkLimits) -> bool:
     return _viable(zone, *state, tol)
 
 
-class ConstantJerkLimits:
-    """Constant bounds, with their exact viable set: for tests and examples.
-
-    Args:
-        vel_max: ``xdot+`` [path units/s] (``xdot- = 0``).
-        acc_min: ``U-`` < 0 [path units/s^2].
-        acc_max: ``U+`` > 0 [path units/s^2].
-        jerk_min: ``J-`` < 0 [path units/s^3].
-        jerk_max: ``J+`` > 0 [path units/s^3].
-        x_final: End of the path [path units] (``inf``: no end).
-        reserve: Fraction of the jerk bounds the viable set leaves unused,
-            so that the filter's period-long steps, which meet a boundary
-            up to one period late, still have room to follow it.
-
-    The viable accelerations at ``(x, v)`` are those from which the
-    jerk-limited motion, with the jerk bounds shrunk by ``reserve``, can
-    bring ``a`` back to 0 before ``v`` passes ``vel_max`` or below 0, and
-    stop by ``x_final``. It is its own :meth:`local` bounds.
-    """
-
-    end_zone = None
-    velocity_slope = 0.0
-
-    def __init__(
-        self,
-        vel_max: float,
-        acc_min: float,
-        acc_max: float,
-        jerk_min: float,
-        jerk_max: float,
-        x_final: float = math.inf,
-        reserve: float = 0.05,
-    ) -> None:
-        if not (vel_max > 0 and acc_min < 0 < acc_max and jerk_min < 0 < jerk_max):
-            raise ValueError(
-                "expected vel_max > 0, acc_min < 0 < acc_max, jerk_min < 0 < jerk_max"
-            )
-        if not 0.0 <= reserve < 1.0:
-            raise ValueError(f"reserve = {reserve!r}: expected a fraction in [0, 1)")
-        self.jerk_reserve = float(reserve)
-        self._jd = -jerk_min * (1.0 - reserve)  # the viable set's jerks
-        self._ju = jerk_max * (1.0 - reserve)
-        self.vel_max = self.velocity_bound = float(vel_max)
-        self.acc_min, self.acc_max = float(acc_min), float(acc_max)
-        self.jerk_min, self.jerk_max = float(jerk_min), float(jerk_max)
-        self.x_final = float(x_final)
-
-    def local(self, x):
-        return self
-
-    def acceleration_bounds(self, v):
-        return self.acc_min, self.acc_max
-
-    def jerk_bounds(self, v, a):
-        return self.jerk_min, self.jerk_max
-
-    def viable_velocity(self, x):
-        if not math.isfinite(self.x_final):
-            return self.vel_max
-        room = self.x_final - x
-        if room <= 0.0:
-            return 0.0
-        if self._stoppable(self.vel_max, room):
-            return self.vel_max
-        good, bad = 0.0, self.vel_max
-        for _ in range(60):
-            mid = 0.5 * (good + bad)
-            if self._stoppable(mid, room):
-                good = mid
-            else:
-                bad = mid
-        return good
-
-    def _stoppable(self, v, room):
-        lo = max(self.acc_min, -math.sqrt(2.0 * self._ju * v))
-        return self.stop_distance(v, lo) <= room
-
-    def stop_distance(self, v: float, a: float) -> float:
-        """Shortest distance to rest from ``(v, a)`` [path units].
-
-        Within the viable set's (reserved) jerk bounds; ``inf`` if ``a`` is so
-        negative that ``v`` would pass 0 first.
-        """
-        return stop_distance(v, a, self._jd, self._ju, -self.acc_min)
-
-    def viable(self, x, v):
-        if v < -1e-12 or v > self.vel_max * (1 + 1e-12):
-            return math.inf, -math.inf
-        v = min(max(v, 0.0), self.vel_max)
-        hi = min(self.acc_max, math.sqrt(2.0 * self._jd * (self.vel_max - v)))
-        lo = max(self.acc_min, -math.sqrt(2.0 * self._ju * v))
-        if math.isfinite(self.x_final):
-            room = self.x_final - x
-            if room < 0.0 or self.stop_distance(v, lo) > room * (1 + 1e-12) + 1e-15:
-                return math.inf, -math.inf
-            if self.stop_distance(v, hi) > room:
-                good, bad = lo, hi
-                for _ in range(60):
-                    mid = 0.5 * (good + bad)
-                    if self.stop_distance(v, mid) <= room:
-                        good = mid
-                    else:
-                        bad = mid
-                hi = good
-        return lo, hi
-
-
-def stop_distance(v: float, a: float, jd: float, ju: float, floor: float) -> float:
-    """Shortest distance to rest from ``(v, a)`` under constant bounds.
-
-    The jerk within ``[-jd, ju]``, the acceleration above ``-floor`` (all
-    three > 0). ``inf`` if ``a`` is so negative that ``v`` would pass 0
-    first.
-    """
-    if a < 0.0 and a * a > 2.0 * ju * v * (1 + 1e-12) + 1e-300:
-        return math.inf
-    a_min = -math.sqrt(max(v + a * a / (2.0 * jd), 0.0) / (0.5 / jd + 0.5 / ju))
-    if a_min > a:  # only the final ramp
-        a_min = a
-    if a_min >= -floor:
-        t1, t2, t3 = (a - a_min) / jd, 0.0, -a_min / ju
-    else:
-        a_min = -floor
-        t1 = (a + floor) / jd
-        t3 = floor / ju
-        t2 = (
-            v + (a * a - floor * floor) / (2.0 * jd) - floor * floor / (2.0 * ju)
-        ) / floor
-        t2 = max(t2, 0.0)
-    d = 0.0
-    for dur, jerk in ((t1, -jd), (t2, 0.0), (t3, ju)):
-        d += v * dur + 0.5 * a * dur * dur + jerk * dur**3 / 6.0
-        v += a * dur + 0.5 * jerk * dur * dur
-        a += jerk * dur
-    return d
-
-
 # ---- the compiled step
 
 _CORES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _constant_numbers(c: ConstantJerkLimits) -> tuple[float, ...]:
-    """What the kernel reads of constant bounds (their viable set's too)."""
-    return (
-        c.vel_max,
-        c.acc_min,
-        c.acc_max,
-        c.jerk_min,
-        c.jerk_max,
-        c.x_final,
-        c._jd,
-        c._ju,
-    )
-
-
 def _compile_limits(limits):
     """The kernel's copy of ``limits`` (``trajscale._jerk.LimitsCore``).
 
-    For the limits whose every method the kernel transcribes: exactly a
-    :class:`ConstantJerkLimits`, or exactly a
-    :class:`~trajscale.viability.PathJerkLimits` with its own tables and
-    viable set. ``None`` for any other object (a subclass, another
-    implementation of :class:`JerkLimits`): the reference's step then runs.
-    Built once per limits object.
+    Built from the limits' :class:`~trajscale.jerklimits.JerkKernelSetup`
+    (their ``kernel_setup()``): exactly a :class:`ConstantJerkLimits`, or
+    exactly a :class:`~trajscale.viability.PathJerkLimits` with its own
+    tables and viable set, whose every method the kernel transcribes.
+    ``None`` for any other object (no ``kernel_setup``, or one that returns
+    ``None``: a subclass, another implementation of :class:`JerkLimits`): the
+    reference's step then runs. Built once per limits object.
     """
     try:
         return _CORES[limits]
     except (KeyError, TypeError):  # not yet, or not weakly referable
         pass
-    core = _build_core(limits)
+    make = getattr(limits, "kernel_setup", None)
+    setup = make() if callable(make) else None
+    core = None if setup is None else _limits_core(setup)
     with contextlib.suppress(TypeError):  # not weakly referable: built again
         _CORES[limits] = core
     return core
 
 
-def _build_core(limits):
-    import numpy as np
-
-    from .pathlimits import PathLimits
-    from .viability import PathJerkLimits, ViableSet
-
-    if type(limits) is ConstantJerkLimits:
+def _limits_core(setup: JerkKernelSetup):
+    """``trajscale._jerk.LimitsCore`` of a setup: its fields in C's order."""
+    if setup.constant is not None:
         return _jerk.LimitsCore(
-            _constant_numbers(limits), None, limits.x_final, limits.jerk_reserve
+            setup.constant.numbers(), None, setup.x_final, setup.jerk_reserve
         )
-    if type(limits) is not PathJerkLimits:
-        return None
-    tables, vs = limits.limits, limits.viable_set
-    end = vs._end.constant
-    if not (
-        type(tables) is PathLimits
-        and type(vs) is ViableSet
-        and getattr(limits.local, "__func__", None) is PathLimits.local
-        and limits.local.__self__ is tables
-        and getattr(limits.viable_velocity, "__func__", None) is ViableSet.top
-        and limits.viable_velocity.__self__ is vs
-        and getattr(limits._interval, "__func__", None) is ViableSet.interval
-        and limits._interval.__self__ is vs
-        and type(limits).viable is PathJerkLimits.viable
-        and (end is None or type(end) is ConstantJerkLimits)
-        and limits.end_zone == vs.end_zone
-        and limits.x_final == tables.x_final
-    ):
-        return None
-    acc, jerk = tables._families
-    f64 = np.float64
-    zone = None
-    if end is not None:
-        zone = (float(limits.end_zone[0]), _constant_numbers(end))
+    local, viable = setup.local, setup.viable
+    end = viable.end_zone
     path = (
-        np.ascontiguousarray(tables._cap, dtype=f64),
-        np.ascontiguousarray(acc, dtype=f64),
-        np.ascontiguousarray(jerk, dtype=f64),
-        float(tables._inv_dx),
-        float(tables.x_final),
-        int(tables._last),
-        np.array(vs._vt, dtype=f64),
-        np.array(vs._lo_l, dtype=f64),
-        np.array(vs._hi_l, dtype=f64),
-        int(vs._rows),
-        int(vs._zone),
-        float(vs._inv_dx),
-        int(vs._last),
-        zone,
+        local.velocity_cap,
+        local.acceleration_rows,
+        local.jerk_rows,
+        local.inv_dx,
+        local.x_final,
+        local.last,
+        viable.v_top_15,
+        viable.lo,
+        viable.hi,
+        viable.rows,
+        viable.zone,
+        viable.inv_dx,
+        viable.last,
+        None if end is None else (end[0], end[1].numbers()),
     )
-    return _jerk.LimitsCore(None, path, float(limits.x_final), limits.jerk_reserve)
+    return _jerk.LimitsCore(None, path, setup.x_final, setup.jerk_reserve)
 
 
 if _jerk is not None:

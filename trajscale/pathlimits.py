@@ -36,6 +36,7 @@ import pinocchio as pin
 
 from ._compiled import period as _period
 from .dynamics import coulomb
+from .jerklimits import KernelLocalTables
 from .path import Path
 from .robot import Robot
 
@@ -270,6 +271,18 @@ class PathLimits:
         """The bounds at grid point ``i``, in a form cheap to evaluate often."""
         return _Node(self, self.table[i])
 
+    def kernel_tables(self) -> KernelLocalTables:
+        """:meth:`local`'s tables, for the compiled step (copied there)."""
+        acc, jerk = self._families
+        return KernelLocalTables(
+            np.ascontiguousarray(self._cap, dtype=float),
+            np.ascontiguousarray(acc, dtype=float),
+            np.ascontiguousarray(jerk, dtype=float),
+            float(self._inv_dx),
+            float(self.x_final),
+            int(self._last),
+        )
+
     def packed_nodes(self) -> np.ndarray:
         """Every grid point's :meth:`node`, packed for the compiled pre-pass.
 
@@ -281,9 +294,7 @@ class PathLimits:
         ``coef``, as :class:`_Node` computes them) or 2 (dead: the limit and
         the raw drifts). Read by ``trajscale._jerk.viable_layer``.
         """
-        d1, d2, d3, A, B, G, F, Ap, Bp, Gp, Fp = (
-            self.table[:, k] for k in range(11)
-        )
+        d1, d2, d3, A, B, G, F, Ap, Bp, Gp, Fp = (self.table[:, k] for k in range(11))
         plan = self.plan
         families = (
             (True, A, plan["tau"], (B, G, F)),
@@ -306,8 +317,7 @@ class PathLimits:
                 with np.errstate(divide="ignore", invalid="ignore"):
                     bound = np.where(live, lim / mag, np.where(dead, lim, 0.0))
                     ratios = [
-                        np.where(live, d / coef, np.where(dead, d, 0.0))
-                        for d in drifts
+                        np.where(live, d / coef, np.where(dead, d, 0.0)) for d in drifts
                     ]
             cols += [kind, bound, *ratios]
         return np.ascontiguousarray(np.stack(cols, axis=-1), dtype=float)

@@ -38,6 +38,8 @@ import numpy as np
 
 from ._compiled import kernel
 from .exceptions import InfeasibleError
+from .jerkfilter import JerkFilter, JerkStatus
+from .jerklimits import ConstantJerkLimits, JerkKernelSetup, KernelViableTables
 from .pathlimits import LimitMargins, PathLimits
 
 __all__ = ["PathJerkLimits", "ViableSet"]
@@ -111,6 +113,20 @@ class ViableSet:
         if self._end.constant is None:
             return None
         return float(self.limits.xs[self._zone]), self._end.constant
+
+    def kernel_tables(self) -> KernelViableTables:
+        """:meth:`interval` and :meth:`top`'s tables, for the compiled step."""
+        zone = self.end_zone
+        return KernelViableTables(
+            np.array(self._vt, dtype=float),
+            np.array(self._lo_l, dtype=float),
+            np.array(self._hi_l, dtype=float),
+            int(self._rows),
+            int(self._zone),
+            float(self._inv_dx),
+            int(self._last),
+            None if zone is None else (zone[0], zone[1].kernel_constant()),
+        )
 
     # ---- online
 
@@ -343,7 +359,7 @@ class _EndApproach:
     constant: the tightest the zone has for the velocities it can see (its
     velocity cap at first, then the top of its own stop, a few times over).
     The viable set is then that of
-    :class:`~trajscale.jerkfilter.ConstantJerkLimits` with ``x_final``: the
+    :class:`~trajscale.jerklimits.ConstantJerkLimits` with ``x_final``: the
     exact jerk-limited stop, whose ``v_top`` falls like ``d^(2/3)`` of the
     distance ``d`` left, which the programme's cells would follow poorly.
     """
@@ -368,8 +384,6 @@ class _EndApproach:
     @staticmethod
     def _constant(limits: PathLimits, nodes, v_max: float):
         """The tightest constant bounds of ``nodes`` up to ``v_max``, or None."""
-        from .jerkfilter import ConstantJerkLimits
-
         v = np.linspace(0.0, v_max, 9)
         bounds = [node.acceleration(v) for node in nodes]
         a_lo = max(float(lo.max()) for lo, _ in bounds)
@@ -468,7 +482,7 @@ def _stops_within(v, a, j_lo, j_hi, a_floor, dx):
 class PathJerkLimits:
     """A robot's limits on a path, as bounds of the third-order filter.
 
-    Implements :class:`~trajscale.jerkfilter.JerkLimits`.
+    Implements :class:`~trajscale.jerklimits.JerkLimits`.
 
     Args:
         limits: The limits tables.
@@ -489,6 +503,37 @@ class PathJerkLimits:
     def viable(self, x: float, v: float) -> tuple[float, float]:
         """The viable accelerations at ``(x, v)`` [path units/s^2]."""
         return self._interval(x, v)
+
+    def kernel_setup(self) -> JerkKernelSetup | None:
+        """The compiled step's setup, or ``None`` where it would not be exact.
+
+        Exactly these limits with their own tables and viable set (their
+        methods the kernel transcribes); ``None`` for a subclass, replaced
+        methods, or an end zone that is not :class:`ConstantJerkLimits`.
+        """
+        tables, vs = self.limits, self.viable_set
+        end = vs.end_zone
+        if not (
+            type(self) is PathJerkLimits
+            and type(tables) is PathLimits
+            and type(vs) is ViableSet
+            and getattr(self.local, "__func__", None) is PathLimits.local
+            and self.local.__self__ is tables
+            and getattr(self.viable_velocity, "__func__", None) is ViableSet.top
+            and self.viable_velocity.__self__ is vs
+            and getattr(self._interval, "__func__", None) is ViableSet.interval
+            and self._interval.__self__ is vs
+            and (end is None or type(end[1]) is ConstantJerkLimits)
+            and self.end_zone == end
+            and self.x_final == tables.x_final
+        ):
+            return None
+        return JerkKernelSetup(
+            float(self.x_final),
+            self.jerk_reserve,
+            local=tables.kernel_tables(),
+            viable=vs.kernel_tables(),
+        )
 
     @classmethod
     def cached(
@@ -563,8 +608,6 @@ class PathJerkLimits:
         Raises:
             InfeasibleError: Naming where it failed, or that it never arrived.
         """
-        from .jerkfilter import JerkFilter, JerkStatus
-
         f = JerkFilter(period)
         x_end = self.x_final
         bad = int(JerkStatus.INFEASIBLE)

@@ -5,12 +5,13 @@
  * its pieces (_advance, _admissible, _shield, _nominal, _nominal_velocity,
  * _viable, _stops_in), the bounds it reads (trajscale.pathlimits.
  * PyLocalBounds, trajscale.viability.ViableSet.interval and .top, and
- * trajscale.jerkfilter.ConstantJerkLimits with its stop_distance), so that
+ * trajscale.jerklimits.ConstantJerkLimits with its stop_distance), so that
  * every state, jerk and status bit is the reference's, bit for bit. Ruckig
  * is called through its Python objects, as the reference does.
  *
  * LimitsCore is a copy of one limits object's tables (built by
- * trajscale.jerkfilter._compile_limits, for the types it knows); JerkCore is
+ * trajscale.jerkfilter._compile_limits from the limits' JerkKernelSetup,
+ * trajscale.jerklimits, for the types that give one); JerkCore is
  * the filter's state and step. For limits it does not know, or arguments it
  * does not take as plain numbers, the step is the reference's itself.
  *
@@ -40,7 +41,7 @@
 
 /* limits.c */
 
-/* trajscale.jerkfilter.ConstantJerkLimits. */
+/* trajscale.jerklimits.ConstantJerkLimits. */
 typedef struct {
     double vel_max, acc_min, acc_max, jerk_min, jerk_max, x_final, jd, ju;
 } Const;

@@ -1,6 +1,6 @@
 /* LimitsCore: a jerk filter's limits compiled (trajscale.pathlimits.
  * PyLocalBounds, trajscale.viability.ViableSet.interval and .top, the end
- * zone's trajscale.jerkfilter.ConstantJerkLimits and stop_distance). */
+ * zone's trajscale.jerklimits.ConstantJerkLimits and stop_distance). */
 #include "jerk.h"
 
 /* The module function stop_distance(v, a, jd, ju, floor). */

@@ -26,7 +26,7 @@ static PyMethodDef module_methods[] = {
      "configure(fallback_step, compile_limits): the reference's step, and the "
      "function giving a limits object's LimitsCore (or None)."},
     {"stop_distance", (PyCFunction)(void (*)(void))limits_stop_distance, METH_FASTCALL,
-     "stop_distance(v, a, jd, ju, floor) (trajscale.jerkfilter.stop_distance)."},
+     "stop_distance(v, a, jd, ju, floor) (trajscale.jerklimits.stop_distance)."},
     {"viable_layer", (PyCFunction)(void (*)(void))viable_layer, METH_FASTCALL,
      "viable_layer(node, node_next, v, next_lo, next_hi, frac, next_top, cap, dx) "
      "-> (lo, hi) (trajscale.viability.ViableSet._layer)."},
