@@ -11,6 +11,13 @@ fast, in closed loop with the simulated plant:
   (``configs/paper_xy.yaml``) with a joint acceleration limit of 2 m/s^2 and
   a jerk limit of 50 or 500 m/s^3, and ``r = 10 t`` held at ``2 pi``.
 
+``--only speed`` skips the offline optimum and the closed loops: it times
+``cfg.build()`` of each case with and without its jerk and torque-rate
+limits (the third order's viable-set pre-pass and rehearsal against the
+second order's preparation; a fresh config each time, so that nothing is
+cached) and the third- against the second-order period of
+``benchmarks/bench_core.py`` (the same readings), ratios in the same run.
+
 Rows: TOPP-RA's ``T*`` with torque, velocity and acceleration limits (no
 jerk: a lower bound), the direct collocation with every limit (the offline
 optimum), trajscale's third-order scaler, and the paper's filter with the
@@ -87,10 +94,58 @@ def timed_run(cfg, scenario) -> tuple[dict, float]:
     return res, per_period
 
 
+def build_times(case: str, repeats: int) -> tuple[list[float], list[float]]:
+    """``cfg.build()`` of a case, third and second order, alternately [s]."""
+    third, second = [], []
+    for _ in range(repeats):
+        for jerk, out in ((True, third), (False, second)):
+            cfg = config(case, jerk=jerk)
+            start = time.perf_counter()
+            cfg.build()
+            out.append(time.perf_counter() - start)
+    return third, second
+
+
+def speed(repeats: int) -> None:
+    """The build and period ratios of the third order to the second."""
+    import os
+
+    from bench_core import replay_case, spread, time_update
+
+    print(f"load average {os.getloadavg()[0]:.2f}; {repeats} repeats, median [min-max]")
+    print("| case | 3rd-order build [s] | 2nd-order build [s] | ratio |")
+    print("|---|---|---|---|")
+    for case in ("panda_franka", "xy jerk 50", "xy jerk 500"):
+        third, second = build_times(case, repeats)
+        ratio = [a / b for a, b in zip(third, second, strict=True)]
+        print(
+            f"| {case} | {spread(third)} | {spread(second)} | "
+            f"{spread(ratio, fmt='{:.2f}')} x |"
+        )
+    _, make, readings, make_second = replay_case("panda_franka.yaml", 1000)
+    third, second = [], []
+    for _ in range(repeats):
+        third.append(time_update(make, readings))
+        second.append(time_update(make_second, readings))
+    ratio = [a / b for a, b in zip(third, second, strict=True)]
+    print(
+        f"| panda_franka period [us] | {spread(third, 1e6)} | {spread(second, 1e6)} "
+        f"| {spread(ratio, fmt='{:.2f}')} x |"
+    )
+    print(f"load average {os.getloadavg()[0]:.2f}")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--grid", type=int, default=1000, help="collocation grid")
+    parser.add_argument(
+        "--only", choices=["speed"], help="speed: the build and period ratios only"
+    )
+    parser.add_argument("--repeats", type=int, default=5, help="for --only speed")
     args = parser.parse_args(argv)
+    if args.only == "speed":
+        speed(args.repeats)
+        return 0
     rows = []
     for case in ("panda_franka", "xy jerk 50", "xy jerk 500"):
         cfg = config(case)

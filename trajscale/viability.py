@@ -185,11 +185,21 @@ class ViableSet:
         lim = self.limits
         m = lim.xs.size
         last = m - 1
-        # Over the end zone, the closed form of its constant bounds.
+        # Over the end zone, the closed form of its constant bounds (the
+        # kernel's copy of them where built: the same numbers).
+        end = self._end
+        c = end.constant
+        if _jerk is not None and c is not None and c.kernel_setup() is not None:
+            core = _jerk.LimitsCore(
+                c.kernel_constant().numbers(), None, c.x_final, c.jerk_reserve
+            )
+            top_at, interval_at = core.viable_velocity, core.viable
+        else:
+            top_at, interval_at = end.top, end.interval
         for i in range(self._zone, last + 1):
             x = float(lim.xs[i])
-            top = self._end.top(x)
-            rows = [self._end.interval(x, float(v)) for v in self.rho * top]
+            top = top_at(x)
+            rows = [interval_at(x, float(v)) for v in self.rho * top]
             self.v_top[i] = top
             self.lo[i] = [r[0] for r in rows]
             self.hi[i] = [r[1] for r in rows]
