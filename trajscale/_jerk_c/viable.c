@@ -493,25 +493,34 @@ run(const double *packed, Py_ssize_t n, const double *cap, const double *rho,
         double c = cap[i];
         for (Py_ssize_t r = 0; r < nr; r++)
             vr[r] = rho[r] * c;
-        layer(c0, c1, &nx, vr, nr, c, dx, frac, K, scratch, L, H);
-        if (!(L[0] <= H[0])) {
+        /* The rows up to the first one not viable: those above it are not
+         * read (the top's layer replaces them). */
+        double *a = (double *)scratch, *room = a + K;
+        int *okk = (int *)(room + K);
+        Py_ssize_t k = 0;
+        for (; k < nr; k++) {
+            row(c0, c1, &nx, vr[k], c, dx, frac, K, a, room, okk, &L[k], &H[k]);
+            if (!(L[k] <= H[k]))
+                break;
+        }
+        if (k == 0) {
             result = i + 1;
             goto done;
         }
-        Py_ssize_t k = 0;
-        while (k < nr && L[k] <= H[k])
-            k++;
         double top = c;
         if (k < nr) {
             double below = vr[k - 1], above = vr[k];
             double f_lo[FINE], f_hi[FINE];
             for (int pass = 0; pass < 2; pass++) {
                 np_linspace(below, above, FINE, fine);
-                layer(c0, c1, &nx, fine, FINE, c, dx, frac, K, scratch, f_lo, f_hi);
+                /* The highest viable row, from the top down. */
                 Py_ssize_t j = -1;
-                for (Py_ssize_t r = 0; r < FINE; r++)
+                for (Py_ssize_t r = FINE - 1; r >= 0 && j < 0; r--) {
+                    row(c0, c1, &nx, fine[r], c, dx, frac, K, a, room, okk, &f_lo[r],
+                        &f_hi[r]);
                     if (f_lo[r] <= f_hi[r])
                         j = r;
+                }
                 if (j < 0) {
                     PyErr_SetString(PyExc_ValueError,
                                     "viable_run: no viable row between two rows");
