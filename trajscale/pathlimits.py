@@ -578,12 +578,15 @@ def _tables(robot: Robot, path: Path, xs: np.ndarray) -> np.ndarray:
     friction = robot.friction if np.any(robot.friction > 0.0) else None
     out = np.empty((m, 11, n))
     zero = np.zeros(n)
+    # CRBA fills the upper triangle: mirrored, each entry plus 0.0 (as
+    # np.triu(h) + np.triu(h, 1).T adds, which turns -0.0 into 0.0).
+    upper = np.triu(np.ones((n, n), dtype=bool))
     for i in range(m):
         qi, g1, g2, g3 = q[i], d1[i], d2[i], d3[i]
         grav = pin.computeGeneralizedGravity(model, data, qi).copy()
         dg = pin.computeGeneralizedGravityDerivatives(model, data, qi).copy()
         h = pin.crba(model, data, qi)
-        h = np.triu(h) + np.triu(h, 1).T
+        h = np.where(upper, h, h.T) + 0.0
         a_coef = h @ g1
         b_coef = pin.rnea(model, data, qi, g1, g2) - grav
         dq_a, _, _ = pin.computeRNEADerivatives(model, data, qi, zero, g1)
