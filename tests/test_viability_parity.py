@@ -134,3 +134,72 @@ def test_bad_arguments_raise_type_errors():
         )
     with pytest.raises(TypeError, match="9 arguments"):
         viability._jerk.viable_run(packed)
+
+
+# ------------------------------------------------------------- the seam
+
+
+def _imports(module: str) -> set[str]:
+    """The trajscale modules ``module`` imports, at any level of its code."""
+    import ast
+    from pathlib import Path
+
+    root = Path(viability.__file__).parent
+    found = set()
+    tree = ast.parse((root / f"{module}.py").read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module:
+            name = node.module.split(".")[0]
+            if (root / f"{name}.py").exists():
+                found.add(name)
+    return found
+
+
+def test_no_import_circle_through_the_third_order_modules():
+    """Issue 23: jerkfilter <-> viability was one; the limit types moved."""
+    start = ("jerkfilter", "jerklimits", "viability", "pathlimits")
+    for first in start:
+        seen, todo = set(), [first]
+        while todo:
+            module = todo.pop()
+            for dep in _imports(module):
+                assert dep != first, f"{first} imports itself through {module}"
+                if dep not in seen:
+                    seen.add(dep)
+                    todo.append(dep)
+    assert "viability" not in _imports("jerkfilter")
+    assert _imports("jerklimits") == set()
+
+
+def test_the_kernel_setup_is_the_limits_own_tables():
+    from dataclasses import FrozenInstanceError
+
+    from trajscale.jerkfilter import ConstantJerkLimits, JerkKernelSetup
+    from trajscale.viability import PathJerkLimits
+
+    tables = _xy(50)(40)
+    limits = PathJerkLimits(tables)
+    setup = limits.kernel_setup()
+    assert isinstance(setup, JerkKernelSetup) and setup.constant is None
+    vs = limits.viable_set
+    assert same(setup.viable.v_top_15, vs.v_top**1.5)
+    assert same(setup.viable.lo, vs.lo) and same(setup.viable.hi, vs.hi)
+    caps = [tables.velocity_bound(x) for x in tables.xs]  # at the grid points
+    np.testing.assert_allclose(setup.local.velocity_cap, caps, rtol=1e-12)
+    assert setup.x_final == tables.x_final == setup.local.x_final
+    with pytest.raises(FrozenInstanceError):
+        setup.x_final = 1.0
+
+    class Sub(PathJerkLimits):
+        pass
+
+    assert Sub(tables, vs).kernel_setup() is None
+    constant = ConstantJerkLimits(1.0, -2.0, 1.5, -20.0, 15.0, 1.0)
+    numbers = constant.kernel_setup().constant.numbers()
+    assert numbers[:6] == (1.0, -2.0, 1.5, -20.0, 15.0, 1.0)
+    assert numbers[6:] == pytest.approx((19.0, 14.25))  # reserve 0.05
+
+    class SubConstant(ConstantJerkLimits):
+        pass
+
+    assert SubConstant(1.0, -2.0, 1.5, -20.0, 15.0, 1.0).kernel_setup() is None
