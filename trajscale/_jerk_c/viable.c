@@ -9,7 +9,11 @@
  * reference's; the row's result reads only the lowest and highest viable
  * candidates and their neighbours, so where the candidates are finite (and
  * hence increasing) the row is scanned from both ends and stops at the first
- * viable one each way, which gives the same (lo, hi).
+ * viable one each way, which gives the same (lo, hi). Likewise viable_run
+ * (the reference's loop over the grid points) computes only the rows the
+ * reference reads: a layer's up to its first non-viable row (the rows above
+ * are replaced by the top's layer), a fine pass's down to its highest
+ * viable row.
  *
  * The nodes arrive packed by trajscale.viability.pack_nodes: per joint 19
  * numbers, four families (torque, acceleration, jerk, torque rate), each a
@@ -369,7 +373,7 @@ row(const Node *c0, const Node *c1, const Next *nx, double v, double cap, double
     at_v(c0, v, &w0);
     Py_ssize_t last = K - 1, k_hi = -1, k_lo = -1;
     double lo, hi;
-    if (isfinite(a_lo) && isfinite(a_hi)) {
+    if (isfinite(a_hi - a_lo)) { /* a_lo + (a_hi - a_lo) frac: finite, increasing */
         /* Increasing candidates: the viable ones' extremes, scanned for. */
         for (Py_ssize_t k = last; k >= 0 && k_hi < 0; k--) {
             candidate(c0, &w0, c1, nx, v, a[k], a_lo, dx, &ok[k], &room[k]);
