@@ -36,12 +36,18 @@ import weakref
 
 import numpy as np
 
+from ._compiled import kernel
 from .exceptions import InfeasibleError
+from .jerkfilter import JerkFilter, JerkStatus
+from .jerklimits import ConstantJerkLimits, JerkKernelSetup, KernelViableTables
 from .pathlimits import LimitMargins, PathLimits
 
 __all__ = ["PathJerkLimits", "ViableSet"]
 
 _BIG = 1e300
+#: The compiled layer of the programme (``trajscale._jerk.viable_layer``,
+#: :meth:`ViableSet._layer` element for element), or ``None``.
+_jerk = kernel("_jerk")
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
@@ -108,6 +114,20 @@ class ViableSet:
             return None
         return float(self.limits.xs[self._zone]), self._end.constant
 
+    def kernel_tables(self) -> KernelViableTables:
+        """:meth:`interval` and :meth:`top`'s tables, for the compiled step."""
+        zone = self.end_zone
+        return KernelViableTables(
+            np.array(self._vt, dtype=float),
+            np.array(self._lo_l, dtype=float),
+            np.array(self._hi_l, dtype=float),
+            int(self._rows),
+            int(self._zone),
+            float(self._inv_dx),
+            int(self._last),
+            None if zone is None else (zone[0], zone[1].kernel_constant()),
+        )
+
     # ---- online
 
     def interval(self, x: float, v: float) -> tuple[float, float]:
@@ -165,14 +185,43 @@ class ViableSet:
         lim = self.limits
         m = lim.xs.size
         last = m - 1
-        # Over the end zone, the closed form of its constant bounds.
+        # Over the end zone, the closed form of its constant bounds (the
+        # kernel's copy of them where built: the same numbers).
+        end = self._end
+        c = end.constant
+        if _jerk is not None and c is not None and c.kernel_setup() is not None:
+            core = _jerk.LimitsCore(
+                c.kernel_constant().numbers(), None, c.x_final, c.jerk_reserve
+            )
+            top_at, interval_at = core.viable_velocity, core.viable
+        else:
+            top_at, interval_at = end.top, end.interval
         for i in range(self._zone, last + 1):
             x = float(lim.xs[i])
-            top = self._end.top(x)
-            rows = [self._end.interval(x, float(v)) for v in self.rho * top]
+            top = top_at(x)
+            rows = [interval_at(x, float(v)) for v in self.rho * top]
             self.v_top[i] = top
             self.lo[i] = [r[0] for r in rows]
             self.hi[i] = [r[1] for r in rows]
+        if _jerk is not None:  # the loop below, compiled
+            found = _jerk.viable_run(
+                lim.packed_nodes(),
+                np.ascontiguousarray(lim.velocity_cap, dtype=float),
+                self.rho,
+                self._frac,
+                self.v_top,
+                self.lo,
+                self.hi,
+                self._zone,
+                float(lim.dx),
+            )
+            if isinstance(found, int):
+                raise _cannot_follow(lim, found)
+            shape = self.lo.shape
+            self.v_top = np.array(found[0])
+            self.lo = np.array(found[1]).reshape(shape)
+            self.hi = np.array(found[2]).reshape(shape)
+            return
         for i in range(self._zone - 1, -1, -1):
             nxt = (self.v_top[i + 1], self.lo[i + 1], self.hi[i + 1])
             cap = float(lim.velocity_cap[i])
@@ -181,12 +230,7 @@ class ViableSet:
             lo, hi = self._layer(node, node_next, v_rows, nxt, cap)
             ok = lo <= hi
             if not ok[0]:
-                raise InfeasibleError(
-                    f"the path cannot be followed within the limits near "
-                    f"x = {lim.xs[i]:.6g} (of {lim.x_final:.6g}), even slowly",
-                    key="path",
-                    hint="check the path against gravity and the torque limits",
-                )
+                raise _cannot_follow(lim, i)
             if ok.all():
                 self.v_top[i], self.lo[i], self.hi[i] = cap, lo, hi
                 continue
@@ -218,7 +262,15 @@ class ViableSet:
         ``c0``, ``c1``: coefficient tables at this grid point and the next;
         ``nxt``: the next grid point's ``(v_top, lo, hi)``; ``cap``: the
         velocity cap here. Non-viable rows get ``lo = +BIG``, ``hi = -BIG``.
+        ``c0``, ``c1`` packed (:meth:`~trajscale.pathlimits.PathLimits.
+        packed_nodes`): the compiled layer, the same numbers.
         """
+        if isinstance(c0, np.ndarray):
+            top, lo, hi = nxt
+            lo, hi = _jerk.viable_layer(
+                c0, c1, v, lo, hi, self._frac, float(top), float(cap), self.limits.dx
+            )
+            return np.array(lo), np.array(hi)
         lim = self.limits
         dx = lim.dx
         a_lo, a_hi = c0.acceleration(v)
@@ -300,6 +352,16 @@ class ViableSet:
         return lo, hi
 
 
+def _cannot_follow(lim: PathLimits, i: int) -> InfeasibleError:
+    """The error of a grid point ``i`` where not even rest is viable."""
+    return InfeasibleError(
+        f"the path cannot be followed within the limits near "
+        f"x = {lim.xs[i]:.6g} (of {lim.x_final:.6g}), even slowly",
+        key="path",
+        hint="check the path against gravity and the torque limits",
+    )
+
+
 class _EndApproach:
     """The viable set of the end zone, in closed form.
 
@@ -307,7 +369,7 @@ class _EndApproach:
     constant: the tightest the zone has for the velocities it can see (its
     velocity cap at first, then the top of its own stop, a few times over).
     The viable set is then that of
-    :class:`~trajscale.jerkfilter.ConstantJerkLimits` with ``x_final``: the
+    :class:`~trajscale.jerklimits.ConstantJerkLimits` with ``x_final``: the
     exact jerk-limited stop, whose ``v_top`` falls like ``d^(2/3)`` of the
     distance ``d`` left, which the programme's cells would follow poorly.
     """
@@ -332,8 +394,6 @@ class _EndApproach:
     @staticmethod
     def _constant(limits: PathLimits, nodes, v_max: float):
         """The tightest constant bounds of ``nodes`` up to ``v_max``, or None."""
-        from .jerkfilter import ConstantJerkLimits
-
         v = np.linspace(0.0, v_max, 9)
         bounds = [node.acceleration(v) for node in nodes]
         a_lo = max(float(lo.max()) for lo, _ in bounds)
@@ -432,7 +492,7 @@ def _stops_within(v, a, j_lo, j_hi, a_floor, dx):
 class PathJerkLimits:
     """A robot's limits on a path, as bounds of the third-order filter.
 
-    Implements :class:`~trajscale.jerkfilter.JerkLimits`.
+    Implements :class:`~trajscale.jerklimits.JerkLimits`.
 
     Args:
         limits: The limits tables.
@@ -453,6 +513,37 @@ class PathJerkLimits:
     def viable(self, x: float, v: float) -> tuple[float, float]:
         """The viable accelerations at ``(x, v)`` [path units/s^2]."""
         return self._interval(x, v)
+
+    def kernel_setup(self) -> JerkKernelSetup | None:
+        """The compiled step's setup, or ``None`` where it would not be exact.
+
+        Exactly these limits with their own tables and viable set (their
+        methods the kernel transcribes); ``None`` for a subclass, replaced
+        methods, or an end zone that is not :class:`ConstantJerkLimits`.
+        """
+        tables, vs = self.limits, self.viable_set
+        end = vs.end_zone
+        if not (
+            type(self) is PathJerkLimits
+            and type(tables) is PathLimits
+            and type(vs) is ViableSet
+            and getattr(self.local, "__func__", None) is PathLimits.local
+            and self.local.__self__ is tables
+            and getattr(self.viable_velocity, "__func__", None) is ViableSet.top
+            and self.viable_velocity.__self__ is vs
+            and getattr(self._interval, "__func__", None) is ViableSet.interval
+            and self._interval.__self__ is vs
+            and (end is None or type(end[1]) is ConstantJerkLimits)
+            and self.end_zone == end
+            and self.x_final == tables.x_final
+        ):
+            return None
+        return JerkKernelSetup(
+            float(self.x_final),
+            self.jerk_reserve,
+            local=tables.kernel_tables(),
+            viable=vs.kernel_tables(),
+        )
 
     @classmethod
     def cached(
@@ -527,8 +618,6 @@ class PathJerkLimits:
         Raises:
             InfeasibleError: Naming where it failed, or that it never arrived.
         """
-        from .jerkfilter import JerkFilter, JerkStatus
-
         f = JerkFilter(period)
         x_end = self.x_final
         bad = int(JerkStatus.INFEASIBLE)

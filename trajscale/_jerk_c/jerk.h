@@ -5,12 +5,13 @@
  * its pieces (_advance, _admissible, _shield, _nominal, _nominal_velocity,
  * _viable, _stops_in), the bounds it reads (trajscale.pathlimits.
  * PyLocalBounds, trajscale.viability.ViableSet.interval and .top, and
- * trajscale.jerkfilter.ConstantJerkLimits with its stop_distance), so that
+ * trajscale.jerklimits.ConstantJerkLimits with its stop_distance), so that
  * every state, jerk and status bit is the reference's, bit for bit. Ruckig
  * is called through its Python objects, as the reference does.
  *
  * LimitsCore is a copy of one limits object's tables (built by
- * trajscale.jerkfilter._compile_limits, for the types it knows); JerkCore is
+ * trajscale.jerkfilter._compile_limits from the limits' JerkKernelSetup,
+ * trajscale.jerklimits, for the types that give one); JerkCore is
  * the filter's state and step. For limits it does not know, or arguments it
  * does not take as plain numbers, the step is the reference's itself.
  *
@@ -21,6 +22,8 @@
  *   shield.c   _viable, _admissible and _shield
  *   nominal.c  _nominal and _nominal_velocity, through Ruckig's objects
  *   step.c     JerkCore: the filter's state and its step
+ *   viable.c   viable_layer: one layer of the viable-set programme
+ *              (trajscale.viability.ViableSet._layer), for the pre-pass
  *   module.c   the module: configure, stop_distance, the interned names
  *   floats.h   Python's float semantics (math.sqrt, ** and int()'s errors)
  * and this header the types and functions they share.
@@ -38,7 +41,7 @@
 
 /* limits.c */
 
-/* trajscale.jerkfilter.ConstantJerkLimits. */
+/* trajscale.jerklimits.ConstantJerkLimits. */
 typedef struct {
     double vel_max, acc_min, acc_max, jerk_min, jerk_max, x_final, jd, ju;
 } Const;
@@ -155,6 +158,11 @@ int nominal_velocity(Jerk *f, double v_target, double a_target, double a_lo, dou
                      double j_lo, double j_hi, double *s);
 int nominal(Jerk *f, double r, double r_dot, double r_ddot, double v_max, double a_lo,
             double a_hi, double j_lo, double j_hi, double *s);
+
+/* viable.c: one layer of the viable-set programme (ViableSet._layer). */
+PyObject *viable_layer(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
+/* viable.c: ViableSet._run's loop over the grid points. */
+PyObject *viable_run(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
 
 /* module.c */
 extern PyObject *fallback_step; /* PyJerkFilter.step */
