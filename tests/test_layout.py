@@ -23,9 +23,8 @@ MAX_LINES = 700
 LIMITS = {"sweeps/spec.py": 500}
 
 # Split by the lead in issue 23: remove each entry once its module is split.
-KNOWN_LARGE = {"online.py", "jerkfilter.py", "viability.py"}
-# Split by the lead in issue 23 (helper speed removes this circle).
-KNOWN_CIRCLES = [{"trajscale.jerkfilter", "trajscale.viability"}]
+KNOWN_LARGE = {"online.py"}
+KNOWN_CIRCLES: list[set[str]] = []
 
 
 def _modules(root: pathlib.Path = ROOT) -> dict[str, pathlib.Path]:
