@@ -6,10 +6,12 @@ joint, ``H(q_d) (Kp e + Kv edot)`` with ``Kp_i = omega_i^2`` [1/s^2] and
 ``Kv_i = 2 zeta omega_i`` [1/s]:
 
 1. Every joint starts at the base bandwidth ``omega = BANDWIDTH_PERIODS /
-   period`` (150 rad/s at 1 kHz), damping ratio :data:`DAMPING` (3, as the
-   former default: the velocity term absorbs the torque held over each
-   period and the velocity step of an exact stop): ``Kp = 22500`` 1/s^2,
-   9 times the former default's (``bandwidth: 50``), ``Kv = 900`` 1/s.
+   period`` (150 rad/s at 1 kHz; ``BANDWIDTH_PERIODS_RATE_LIMITED``, 60
+   rad/s, for a robot with a torque-rate limit), damping ratio
+   :data:`DAMPING` (3, as the former default: the velocity term absorbs
+   the torque held over each period and the velocity step of an exact
+   stop): ``Kp = 22500`` 1/s^2, 9 times the former default's
+   (``bandwidth: 50``), ``Kv = 900`` 1/s.
 2. A joint whose static error against 1 % of the torque limits (the
    disturbance of :func:`~trajscale.control.feedback_problem`),
    ``|(H Kp)^-1| d``, would exceed the tolerance over
@@ -18,12 +20,20 @@ joint, ``H(q_d) (Kp e + Kv edot)`` with ``Kp_i = omega_i^2`` [1/s^2] and
    their stiffness in N m/rad), keeping the base ``Kv`` (at least
    critically damped): ``Kv T`` is what the sampled loop's stability and
    the velocity noise are about.
-3. With a measurement noise given (amplitudes ``sigma_q`` [rad] and
-   ``sigma_v`` [rad/s]; a config's ``simulation.noise``), the bandwidths
+3. With a torque-rate limit and a measurement noise given (amplitudes
+   ``sigma_q`` [rad] and ``sigma_v`` [rad/s]; a config's
+   ``simulation.noise``), the bandwidths
    are scaled down together, not below what the check needs, until the
    torque the noise makes through the feedback, at most ``|H| (Kp sigma_q
    + Kv sigma_v)`` anywhere along the path, is at most :data:`NOISE_SHARE`
-   of each joint's torque limit.
+   of each joint's torque limit. The torque-rate stage clips the noise's
+   torque steps, and a loop riding that clip every period is a limit
+   cycle (panda_franka's noise at 150 rad/s diverged). Without a rate
+   limit the state estimate (:mod:`trajscale.estimates`) filters the
+   noise, and stiffness is what holds the path against an inertia the
+   model lacks (panda_line's wrist with a 0.1 kg m^2 armature, 16 times
+   its model's: 6.6e-3 rad at 150 rad/s in MuJoCo, 5.8e-2 rad at the 58
+   rad/s its noise would cap it to).
 4. All gains are scaled down together (``Kp`` by ``s^2``, ``Kv`` by ``s``)
    until the loop sampled at the period (the feedback held over each
    period) is stable at every sampled posture for a true inertia from
@@ -59,6 +69,7 @@ from .robot import Robot
 
 __all__ = [
     "BANDWIDTH_PERIODS",
+    "BANDWIDTH_PERIODS_RATE_LIMITED",
     "DAMPING",
     "INERTIA_RANGE",
     "NOISE_SHARE",
@@ -69,6 +80,11 @@ __all__ = [
 
 #: Base closed-loop bandwidth times the control period: 150 rad/s at 1 kHz.
 BANDWIDTH_PERIODS = 0.15
+#: The same for a robot with a torque-rate limit: 60 rad/s at 1 kHz. The
+#: torque sent moves at most the rate a period, and stiffer feedback of the
+#: sensor noise rides that clip into a limit cycle (panda_real, its noise
+#: and the torque-rate stage: diverged at 150 rad/s, 2.6e-2 rad at 60).
+BANDWIDTH_PERIODS_RATE_LIMITED = 0.06
 #: Damping ratio of the base bandwidth.
 DAMPING = 3.0
 #: The static error is at most the tolerance over this.
@@ -169,14 +185,16 @@ def default_gains(
         )
     stiff = np.sqrt(STIFFNESS_MARGIN * compliance / tolerance)
     floor = stiff / math.sqrt(STIFFNESS_MARGIN)  # what the check needs
-    base = BANDWIDTH_PERIODS / period
+    rate_limited = bool(np.any(np.isfinite(robot.torque_rate_limit)))
+    base = BANDWIDTH_PERIODS_RATE_LIMITED if rate_limited else BANDWIDTH_PERIODS
+    base = base / period
 
     def bandwidths(s: float) -> tuple[float, np.ndarray]:
         # The base bandwidth scaled by s, each joint at least its stiffness.
         return s * base, np.maximum(s * np.maximum(base, stiff), floor)
 
     s_noise = 1.0
-    if noise is not None and (noise.q > 0.0 or noise.q_dot > 0.0):
+    if rate_limited and noise is not None and (noise.q > 0.0 or noise.q_dot > 0.0):
         # The noise's torque share, largest over the joints (a bound: every
         # joint's noise at its amplitude, of the worst signs).
         def share(s: float) -> float:

@@ -38,8 +38,13 @@ import pinocchio as pin
 
 from ._compiled import period as _period
 from .bounds import BoundsEstimator
-from .command import Command, ScalerStatus
+from .command import Command, CommandStage, ScalerStatus
 from .command import _Bits as _F
+from .estimates import (
+    ACCELERATION_NOISE,
+    ACCELERATION_NOISE_RATE_LIMITED,
+    LoopEstimates,
+)
 from .filter import Bounds, FilterStatus, VSFilter
 from .guard import VelocityGuard
 from .jerkfilter import JerkStatus
@@ -75,27 +80,50 @@ class Margin:
             plant 30 % heavier needs 0.23 at least (1 - 1/1.3).
         velocity: Fraction of the joint velocity limits the plan keeps free
             for the tracking error, so that the true velocity stays within
-            the limit when the desired one rides it.
+            the limit when the desired one rides it. ``None`` (the
+            default): 0.02 with the disturbance estimate on (a plant that
+            clips its velocity at the limit, or a real arm that faults
+            there, is met with the estimate's feedback noise otherwise),
+            else 0.
         observer: Bandwidth [1/s] of a momentum observer whose estimate of
             the torque the model misses is fed forward and counted in the
             bounds (0: off). It removes the tracking error a payload or a
             mass error causes, but it feeds the velocity noise forward times
             ``observer H``: for clean velocity readings.
+        disturbance: Bandwidth ``K`` [1/s] of the disturbance estimate
+            (:class:`~trajscale.estimates.DisturbanceEstimate`): the torque
+            the model misses (armature, friction, a payload), observed on the
+            tracking error, fed forward and counted in the bounds. ``None``
+            (the default): on, at ``4 sqrt(Kp)`` (4 times the bandwidth; at
+            most ``0.4 / period``, ``0.2 / period`` with a torque-rate
+            limit), with inertia-weighted feedback on every joint, off with
+            the paper's gains; 0: off.
+        estimate: Feed the feedback filtered joint positions and velocities
+            (:class:`~trajscale.estimates.StateEstimate`, its gains set by
+            the measured noise) rather than the raw readings. ``None``: on
+            whenever the disturbance estimate is.
     """
 
     torque: float = 0.0
-    velocity: float = 0.0
+    velocity: float | None = None
     observer: float = 0.0
+    disturbance: float | None = None
+    estimate: bool | None = None
 
     def __post_init__(self) -> None:
         for name in ("torque", "velocity"):
             v = getattr(self, name)
+            if v is None and name == "velocity":
+                continue
             if not 0.0 <= v < 1.0:
                 raise ValueError(
                     f"margin {name} = {v!r}: expected a fraction in [0, 1)"
                 )
         if not (self.observer >= 0.0 and math.isfinite(self.observer)):
             raise ValueError(f"margin observer = {self.observer!r} 1/s: expected >= 0")
+        d = self.disturbance
+        if d is not None and not (d >= 0.0 and math.isfinite(d)):
+            raise ValueError(f"margin disturbance = {d!r} 1/s: expected >= 0")
 
 
 # The modes (see the module docstring).
@@ -202,12 +230,25 @@ class OnlineScaler:
         self.margin = m = (
             margin if isinstance(margin, Margin) else Margin(**(margin or {}))
         )
+        k_d = m.disturbance
+        if k_d is None:  # default: on in the computed-torque form
+            weighted = np.all(np.asarray(inertia_weighted, dtype=bool))
+            k_d = 4.0 * math.sqrt(float(np.min(kp))) if weighted else 0.0
+            # Under a torque-rate limit the torque cannot follow a faster
+            # estimate, and the state estimate (trusting its prediction
+            # more there) lags it: panda_real (armature, a payload) diverged
+            # at 300 1/s and holds 8e-3 rad at 200.
+            rated = np.any(np.isfinite(robot.torque_rate_limit))
+            k_d = min(k_d, (0.2 if rated else 0.4) / T)
+        v_margin = m.velocity
+        if v_margin is None:
+            v_margin = 0.02 if k_d > 0.0 else 0.0
         plan = robot  # the robot as the plan sees it: limits less the margins
-        if m.velocity or (m.torque and not guard):
+        if v_margin or (m.torque and not guard):
             plan = dataclasses.replace(
                 robot,
                 torque_limit=robot.torque_limit * (1.0 - (0.0 if guard else m.torque)),
-                velocity_limit=robot.velocity_limit * (1.0 - m.velocity),
+                velocity_limit=robot.velocity_limit * (1.0 - v_margin),
             )
         self._plan = plan
         #: The third-order bounds (``None`` in second order).
@@ -272,6 +313,25 @@ class OnlineScaler:
         self.limits = LimitMonitor(robot, path, limit_margin)
         self.residual = TorqueResidual(robot.torque_limit, T)
         self.observer = MomentumObserver(robot, T, m.observer) if m.observer else None
+        on = k_d > 0.0 if m.estimate is None else bool(m.estimate)
+        # The velocity [m/s or rad/s] from which a joint pushed outwards holds
+        # its disturbance estimate (a plant that clips at the limit).
+        v_hold = robot.velocity_limit
+        #: The state and disturbance estimates
+        #: (:class:`~trajscale.estimates.LoopEstimates`; ``None``: neither).
+        rate = robot.torque_rate_limit
+        rate_limited = rate is not None and bool(np.any(np.isfinite(rate)))
+        self.estimates = (
+            LoopEstimates(
+                n, T, k_d, on, v_hold,
+                acceleration_noise=ACCELERATION_NOISE_RATE_LIMITED
+                if rate_limited else ACCELERATION_NOISE,
+            )
+            if k_d > 0.0 or on
+            else None
+        )  # fmt: skip
+        #: The torque-rate stage (``None``: no torque-rate limit).
+        self.stage = CommandStage(robot.torque_limit, rate, T) if rate_limited else None
         self.clock = PeriodClock(T, t0)
         self._mode = _TRACK
         self._cause = 0  # ScalerStatus bits of what stopped the robot
@@ -290,7 +350,8 @@ class OnlineScaler:
         self._bounds = Bounds(-math.inf, math.inf, 0.0, math.inf)
         self._last: Command | None = None
         #: The compiled common period, where it applies (the filter on, no
-        #: observer) and trajscale._period is built.
+        #: momentum observer) and trajscale._period is built; it runs the
+        #: estimates and the stage too.
         self._fast = None
         if _period is not None and use_filter and self.observer is None:
             self._fast = _period.FollowCore()
@@ -304,6 +365,7 @@ class OnlineScaler:
                 ),
                 _INFEASIBLE,
             )  # fmt: skip
+            self._fast._set_loop(self.estimates, self.stage, _F.RATE_LIMITED)
 
     # ------------------------------------------------------------------ API
 
@@ -356,6 +418,7 @@ class OnlineScaler:
         self.residual.reset()
         if self.observer is not None:
             self.observer.reset()
+        self._reset_estimates()
 
     def _use_guard(self) -> None:
         """Turn the look-ahead guard on (resuming without it can trap the filter).
@@ -424,6 +487,7 @@ class OnlineScaler:
             self._supervise(q, q_dot, step)
         if self.screen.offset_set:
             flags |= _F.SENSOR_OFFSET
+        followed = False
         if q is None or self._mode == _OFF or self._rejoin:
             # No reading to start from (yet), or nothing trusted: torque off.
             cmd = self._torque_off(flags)
@@ -436,7 +500,10 @@ class OnlineScaler:
         ):
             cmd = self._pause(q, q_dot, flags)
         else:
-            cmd = self._follow(q, q_dot, flags)
+            cmd = self._follow(q, q_dot, flags)  # its torque staged there
+            followed = True
+        if self.stage is not None and not followed:
+            self._stage_other(cmd)
         self.k += 1
         self._tau_applied = cmd.tau
         self._last = cmd
@@ -463,6 +530,7 @@ class OnlineScaler:
         self.k = k_t
         if self.observer is not None:
             self.observer.reset()
+        self._reset_estimates()
         return _F.MISSED_PERIOD
 
     def _supervise(self, q, q_dot, step: bool) -> None:
@@ -545,6 +613,12 @@ class OnlineScaler:
             self.residual.reset()
             if self.observer is not None:
                 self.observer.reset()
+            self._reset_estimates()
+
+    def _reset_estimates(self) -> None:
+        """Forget the state and disturbance estimates (stops, gaps, resume)."""
+        if self.estimates is not None:
+            self.estimates.reset()
 
     def _follow(self, q, q_dot, flags: int) -> Command:
         """Track (or brake along) the current leg: bounds, filter, torque."""
@@ -555,14 +629,31 @@ class OnlineScaler:
         comp = None
         if self.observer is not None:
             comp = -self.observer.update(q, q_dot, self._tau_applied)
+        q_fb, v_fb = q, q_dot  # what the feedback sees
+        est = self.estimates
+        if est is not None:
+            q_fb, v_fb = est.feedback(q, q_dot, self.screen)
+        seen, found = comp, []
+        if est is not None and est.bandwidth > 0.0 and self.use_filter:
+
+            def comp_now():  # needs this period's H and desired velocity
+                c = est.disturbance(kbe.h, kbe.v_path, v_fb)
+                found.append(c)
+                return c if seen is None else seen + c
+
+            comp = comp_now
         if self.use_filter:
             x, x_dot, u, r, bounds, status = leg.step(
-                t_k, T, q, q_dot, self._mode == _STOP, comp
+                t_k, T, q_fb, v_fb, self._mode == _STOP, comp
             )
+            if found:
+                comp = found[0] if seen is None else seen + found[0]
+            else:
+                comp = seen
         else:
             r, x_dot, u = self.time_law.evaluate(t_k)
             x = r
-            bounds = kbe.update(x, x_dot, q, q_dot)
+            bounds = kbe.update(x, x_dot, q_fb, v_fb)
             status = 0
         self._bounds = bounds
         # Non-finite torque: FloatingPointError -> INTERNAL_ERROR.
@@ -578,6 +669,14 @@ class OnlineScaler:
             flags |= _F.TORQUE_SATURATED
         if status & _INFEASIBLE:
             flags |= _F.INFEASIBLE
+        if self.stage is not None:
+            tau, limited = self.stage.apply(tau)
+            if limited:
+                flags |= _F.RATE_LIMITED
+        if est is not None:
+            est.predict(
+                kbe.dq_path, kbe.ddq_path, x_dot, u, tau, model_torque, comp, kbe.h
+            )
         # The residual counts only while the scaled path is tracked: stops
         # and approaches have transients of their own, and the unscaled
         # comparison loses its path to the limits, not to the model.
@@ -617,6 +716,16 @@ class OnlineScaler:
             b2_ff=kbe.b2_ff if comp is None else kbe.b2_ff + comp,
             x_dddot=leg.jerk,
         )
+
+    def _stage_other(self, cmd: Command) -> None:
+        """The torque-rate stage on a hold's, a pause's, a torque off's command."""
+        if cmd.status & _F.TORQUE_OFF:
+            if self.screen.q is not None:  # not before the first reading
+                self.stage.reset(np.zeros(self.robot.n))  # the brakes hold
+        else:
+            cmd.tau, limited = self.stage.apply(cmd.tau)
+            if limited:
+                cmd.status |= _F.RATE_LIMITED
 
     def _finished(self, t, x, u, q, q_dot, kbe) -> bool:
         """The time-law and the filter at the end, the measured arm at rest there."""
@@ -706,6 +815,7 @@ class OnlineScaler:
         self.residual.reset()
         if self.observer is not None:
             self.observer.reset()
+        self._reset_estimates()
         if self.use_filter:
             self._leg.resync(q, q_dot, ahead=0.25)
 

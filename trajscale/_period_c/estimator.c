@@ -202,15 +202,17 @@ guard_at(Estimator *e, double x)
 }
 
 /* A float64 matrix (n, n) into out, row-major. */
-static int
-read_matrix(PyObject *obj, double *out, Py_ssize_t n)
+/* An (n, n) float64 matrix into out, row by row: 0, or -1 with the error set
+ * (naming what). The estimator's CRBA and the loop's h. */
+int
+read_square(PyObject *obj, double *out, Py_ssize_t n, const char *what)
 {
     PyArrayObject *a = (PyArrayObject *)PyArray_FROMANY(obj, NPY_DOUBLE, 2, 2, 0);
     if (a == NULL)
         return -1;
     if (PyArray_DIM(a, 0) != n || PyArray_DIM(a, 1) != n) {
         Py_DECREF(a);
-        PyErr_SetString(PyExc_ValueError, "crba: not an (n, n) matrix");
+        PyErr_Format(PyExc_ValueError, "%s: not an (n, n) matrix", what);
         return -1;
     }
     const char *p = PyArray_BYTES(a);
@@ -297,7 +299,7 @@ terms(Estimator *e, double x, double xd, PyObject *q_obj, PyObject *qd_obj)
         goto done;
     PyObject *cargs[3] = {e->model, e->data, go};
     ho = PyObject_Vectorcall(e->crba, cargs, 3, NULL);
-    if (ho == NULL || read_matrix(ho, h, n) < 0)
+    if (ho == NULL || read_square(ho, h, n, "crba") < 0)
         goto done;
     PyObject *rargs[5] = {e->model, e->data, go, va, aa};
     to = PyObject_Vectorcall(e->rnea, rargs, 5, NULL);
@@ -419,27 +421,12 @@ estimator_update(Estimator *e, PyObject *const *args, Py_ssize_t nargs)
     return estimator_run(e, x, xd, args[2], args[3]);
 }
 
-PyObject *
-estimator_run(Estimator *e, double x, double xd, PyObject *q, PyObject *q_dot)
+/* acceleration_bounds(b1, b2) of the reference, on this period's b1. */
+void
+estimator_torque_bounds(Estimator *e, const double *b2, double *lo_out, double *hi_out)
 {
-    if (terms(e, x, xd, q, q_dot) < 0)
-        return NULL;
     Py_ssize_t n = e->n;
-    const double *b1 = e->c_b1, *b2 = e->c_b2;
-    const double *dg = e->c_work + n, *ddg = e->c_work + 2 * n;
-    if (e->coulomb && !(xd > 0.0)) {
-        /* The bounds' friction is the path's direction's, also at rest:
-         * b2 - coulomb(friction, v_path) + coulomb(friction, dg). */
-        double *v = e->c_b2bound + 0; /* v_path, then the bounds' b2 */
-        for (Py_ssize_t i = 0; i < n; i++)
-            v[i] = dg[i] * xd;
-        coulomb_signs(v, n);
-        for (Py_ssize_t i = 0; i < n; i++)
-            v[i] = b2[i] - e->friction[i] * v[i];
-        add_coulomb(v, e->friction, dg, n);
-        b2 = v;
-    }
-    /* acceleration_bounds(b1, b2) */
+    const double *b1 = e->c_b1;
     double tiny = fabs(b1[0]);
     for (Py_ssize_t i = 1; i < n; i++)
         if (fabs(b1[i]) > tiny)
@@ -466,6 +453,50 @@ estimator_run(Estimator *e, double x, double xd, PyObject *q, PyObject *q_dot)
             acc_min = lo;
     }
     e->torque_joint = joint;
+    *lo_out = acc_min;
+    *hi_out = acc_max;
+}
+
+/* bounds_b2(x_dot) of the reference: the b2 the torque bounds use, this
+ * period's, or (Coulomb friction, at rest) a copy in c_b2bound with the
+ * friction of the path's direction. */
+const double *
+estimator_bounds_b2(Estimator *e, double xd)
+{
+    Py_ssize_t n = e->n;
+    const double *b2 = e->c_b2;
+    if (e->coulomb && !(xd > 0.0)) {
+        /* b2 - coulomb(friction, v_path) + coulomb(friction, dg) */
+        const double *dg = e->c_work + n;
+        double *v = e->c_b2bound; /* v_path, then the bounds' b2 */
+        for (Py_ssize_t i = 0; i < n; i++)
+            v[i] = dg[i] * xd;
+        coulomb_signs(v, n);
+        for (Py_ssize_t i = 0; i < n; i++)
+            v[i] = b2[i] - e->friction[i] * v[i];
+        add_coulomb(v, e->friction, dg, n);
+        return v;
+    }
+    return b2;
+}
+
+/* path_acceleration_bounds(x_dot, extra) of the reference: the torque
+ * bounds on bounds_b2 (plus extra, summed into buf, where not NULL), then
+ * the joint acceleration bounds. */
+void
+estimator_path_acc_bounds(Estimator *e, double xd, const double *extra, double *buf,
+                          double *lo_out, double *hi_out)
+{
+    Py_ssize_t n = e->n;
+    const double *dg = e->c_work + n, *ddg = e->c_work + 2 * n;
+    const double *b2 = estimator_bounds_b2(e, xd);
+    if (extra != NULL) {
+        for (Py_ssize_t i = 0; i < n; i++)
+            buf[i] = b2[i] + extra[i];
+        b2 = buf;
+    }
+    double acc_min, acc_max;
+    estimator_torque_bounds(e, b2, &acc_min, &acc_max);
     /* joint_acceleration_bounds(dg, ddg, x_dot) */
     if (e->n_acc > 0) {
         double s = xd * xd;
@@ -499,6 +530,19 @@ estimator_run(Estimator *e, double x, double xd, PyObject *q, PyObject *q_dot)
         acc_min = py_max(acc_min, lo);
         acc_max = py_min(acc_max, hi);
     }
+    *lo_out = acc_min;
+    *hi_out = acc_max;
+}
+
+PyObject *
+estimator_run(Estimator *e, double x, double xd, PyObject *q, PyObject *q_dot)
+{
+    if (terms(e, x, xd, q, q_dot) < 0)
+        return NULL;
+    Py_ssize_t n = e->n;
+    const double *dg = e->c_work + n;
+    double acc_min, acc_max;
+    estimator_path_acc_bounds(e, xd, NULL, NULL, &acc_min, &acc_max);
     /* velocity_bound(dg) */
     double t2 = fabs(dg[0]);
     for (Py_ssize_t i = 1; i < n; i++)
@@ -636,6 +680,27 @@ static PyMemberDef estimator_members[] = {
     {NULL},
 };
 
+/* h: the inertia H(Gamma(x)) of the last terms, a new (n, n) array. */
+static PyObject *
+estimator_get_h(Estimator *e, void *closure)
+{
+    if (!ready(e))
+        return NULL;
+    Py_ssize_t n = e->n;
+    npy_intp dims[2] = {n, n};
+    PyObject *a = PyArray_SimpleNew(2, dims, NPY_DOUBLE);
+    if (a != NULL)
+        memcpy(PyArray_DATA((PyArrayObject *)a), e->c_work + 3 * n,
+               (size_t)(n * n) * sizeof(double));
+    return a;
+}
+
+static PyGetSetDef estimator_getset[] = {
+    {"_h_c", (getter)estimator_get_h, NULL,
+     "H(Gamma(x)) of the period's terms, the joint-space inertia.", NULL},
+    {NULL},
+};
+
 static PyMethodDef estimator_methods[] = {
     {"_setup", (PyCFunction)estimator_setup, METH_VARARGS, "The constants."},
     {"_set_guard", (PyCFunction)estimator_set_guard, METH_VARARGS,
@@ -663,4 +728,5 @@ PyTypeObject EstimatorType = {
     .tp_clear = (inquiry)estimator_clear,
     .tp_methods = estimator_methods,
     .tp_members = estimator_members,
+    .tp_getset = estimator_getset,
 };

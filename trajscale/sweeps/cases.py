@@ -27,6 +27,8 @@ __all__ = [
     "RunOptions",
     "build_signature",
     "check_case",
+    "check_here",
+    "prepare_installed",
     "run_case",
     "scenario",
 ]
@@ -98,6 +100,23 @@ def run_installed(sweep_id: str, assignments) -> dict[str, Any]:
 def check_installed(sweep_id: str, assignments) -> dict[str, Any]:
     """:func:`check_case` of the installed sweep's base with ``assignments`` made."""
     return check_case(*_installed(sweep_id, assignments))
+
+
+def prepare_installed(sweep_id: str, runs) -> int:
+    """Build the scenarios of the installed sweep's ``runs`` (their assignments).
+
+    A worker given this before its first run runs as a serial sweep does,
+    the scenario already built: how many it built now. A config that does
+    not build is left to its run (the checks report it).
+    """
+    built = 0
+    for assignments in runs:
+        try:
+            data, options = _installed(sweep_id, assignments)
+            built += scenario(_config(data, options), data, options)[1]
+        except TrajscaleError:
+            continue
+    return built
 
 
 def builds() -> int:
@@ -216,16 +235,45 @@ def check_case(data: Mapping[str, Any], options: RunOptions) -> dict[str, Any]:
     return {"error": error, "metrics": names, "built": built, "pid": os.getpid()}
 
 
+def check_here(sw, groups: Mapping[str, int], options: RunOptions):
+    """:func:`check_case` of one run per build signature, in this process.
+
+    Args:
+        sw: The :class:`~trajscale.sweeps.spec.Sweep`.
+        groups: A run index per build signature.
+        options: The sweep's options.
+
+    Returns:
+        The metric names a run gives, and how many scenarios were built
+        (each kept for the runs).
+
+    Raises:
+        TrajscaleError: The first run whose check failed, located in the sweep.
+    """
+    names: list[str] = []
+    built = 0
+    for index in groups.values():
+        checked = check_case(sw.config(index), options)
+        built += checked["built"]
+        if checked["error"] is not None:
+            raise sw.locate(checked["error"], index)
+        names = names or checked["metrics"]
+    return names, built
+
+
 def run_case(data: Mapping[str, Any], options: RunOptions) -> dict[str, Any]:
     """Run one config; never raises for the run's own problems.
 
     Returns:
         ``status`` (:data:`STATUSES`), ``error`` (the message, or ``None``),
         ``metrics`` (list values as JSON text), ``run_time`` [s] (this run,
-        building included), ``built`` (whether it built its scenario) and
-        ``pid`` (the process that ran it).
+        building included), ``cpu_time`` [s] (the CPU time of this thread
+        during the run: its ``run_time`` less the waits for a core),
+        ``built`` (whether it built its scenario) and ``pid`` (the process
+        that ran it).
     """
     start = time.perf_counter()
+    cpu_start = time.thread_time()
     status, error, metrics, built = "ok", None, {}, False
     try:
         cfg = _config(data, options)
@@ -240,6 +288,7 @@ def run_case(data: Mapping[str, Any], options: RunOptions) -> dict[str, Any]:
         "error": error,
         "metrics": metrics,
         "run_time": time.perf_counter() - start,
+        "cpu_time": time.thread_time() - cpu_start,
         "built": built,
         "pid": os.getpid(),
     }
