@@ -29,8 +29,13 @@ time_law:
   v_max: 10.0                   # [m/s]
   a_max: 100.0                  # [m/s^2]
 
+# 30 rad/s, not 50: on franka-sim (the FR3 served, both reflexes armed) the
+# torque-rate stage held the command in 87 % of the periods on the path at
+# 50 rad/s, joints 1 and 3 (axes nearly aligned at q2 = -0.3) riding it in a
+# limit cycle (7.2e-3 rad, or joint_velocity_violation after the arrival);
+# at 30 rad/s in 16 to 28 %, 0.8e-3 to 1.4e-3 rad from the measured state.
 controller:
-  bandwidth: 50
+  bandwidth: 30
   period: 1.0e-3
 
 simulation:

@@ -26,6 +26,23 @@ PORT = 1337
 STARTUP_TIMEOUT = 60.0  # [s]
 
 
+#: franka-sim's real-time priority (``SCHED_FIFO``), below the loop's
+#: (trajscale.clients.loop.LOOP_PRIORITY): the robot's controller is a
+#: real-time system. At the ordinary priority, on this 2-core machine under
+#: the other work's load (7 to 12), its physics and state threads starved:
+#: 85 of 475 states repeated the one before, and fr3_line's approach rode
+#: the torque-rate stage into tau_J_range_violation.
+SERVER_PRIORITY = 70
+
+
+def _real_time() -> None:
+    """In the server's process before exec: its priority, where permitted."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(SERVER_PRIORITY))
+    except (AttributeError, OSError):  # not permitted: the ordinary priority
+        pass
+
+
 #: What the environment of its own installs (the version tested).
 FRANKA_SIM = "franka-sim>=1.1.7,<2"
 
@@ -106,7 +123,7 @@ class FrankaSim:
             [self.python, "-m", "franka_sim.run_server", "--no-gripper",
              "--enforce-comm-constraints", "--enforce-motion-limits"],
             stdout=self.log, stderr=subprocess.STDOUT, env=env,
-            start_new_session=True,
+            start_new_session=True, preexec_fn=_real_time,
         )  # fmt: skip
         deadline = time.monotonic() + STARTUP_TIMEOUT
         while time.monotonic() < deadline:

@@ -289,13 +289,6 @@ def test_the_unscaled_reference_is_aborted_by_a_reflex_then_recovered(
     assert "FINISHED" in capsys.readouterr().out
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="needs the scaler's torque-rate command stage (issue 21's part b, not "
-    "on main yet): the first command steps the torque sent from 0 to 2.4 N m "
-    "(the Coulomb friction, 1.137 N m, and the approach's first jerk steps), and "
-    "the FR3 aborts it with controller_torque_discontinuity",
-)
 def test_fr3_line_from_home_finishes_on_its_path_as_simulated(
     fr3_line_simulated, franka_sim, tmp_path, capsys
 ):
@@ -310,4 +303,8 @@ def test_fr3_line_from_home_finishes_on_its_path_as_simulated(
     assert m["approach_time"] > 0.0  # the line starts away from home
     assert m["e_max_measured_component"] <= 1e-2  # [rad], measured state
     assert m["t_arrival"] <= 1.10 * fr3_line_simulated.metrics["t_arrival"]
-    assert m["work_us_p99"] < 1000.0
+    assert m["work_us_p50"] <= m["work_us_p99"] < 1000.0
+    assert m["lost_cycles"] >= 0 and m["periods"] > 1000
+    # The torque sent (the command less g(q)) within the FR3's 1000 N m/s.
+    rate_limit = fr3_line_simulated.robot.torque_rate_limit
+    assert m["torque_rate_sent_usage"] * rate_limit.max() < 1000.0

@@ -273,10 +273,12 @@ _ROBOT_ROWS = [
     ("periods", "periods run", "{}", ""),
     ("lost_cycles", "lost cycles (the robot's clock)", "{}", ""),
     ("work_us_mean", "Python work per period, mean", "{:.1f}", "us"),
+    ("work_us_p50", "Python work per period, median", "{:.1f}", "us"),
     ("work_us_p99", "Python work per period, 99 %", "{:.1f}", "us"),
     ("work_us_max", "Python work per period, max", "{:.1f}", "us"),
     ("torque_sent_usage", "max |tau sent| / tau_max", "{:.4g}", ""),
     ("torque_rate_sent_usage", "max torque rate sent / limit", "{:.4g}", ""),
+    ("realtime_priority", "loop's real-time priority (SCHED_FIFO)", "{}", ""),
 ]
 
 

@@ -14,12 +14,18 @@ the same :func:`~trajscale.scaling.compute_metrics` as a simulated run.
 
 Each period's Python work (from the state read to the torque handed to the
 client) is measured, and the periods the robot's clock skipped are counted.
+The loop's thread runs the motion at a real-time priority (``SCHED_FIFO``,
+:data:`LOOP_PRIORITY`) where the operating system grants it, as libfranka's
+``RealtimeConfig.kEnforce`` does, and at its own priority otherwise: on a
+shared machine a loop at the ordinary priority misses its budget (measured
+on 2 cores at a load of 7 to 12, against franka-sim: see the README).
 """
 
 from __future__ import annotations
 
 import gc
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -36,6 +42,10 @@ __all__ = ["RobotRun", "run_on_robot"]
 
 #: Longest approach onto the path's start [s] before the run gives up.
 APPROACH_TIMEOUT = 20.0
+
+#: The loop thread's real-time priority (``SCHED_FIFO``, 1 to 99) during the
+#: motion, where the operating system grants it.
+LOOP_PRIORITY = 80
 
 #: Farthest a joint may be from the path's start [m or rad] for the run to
 #: start on the path without an approach.
@@ -79,8 +89,10 @@ class RobotRun:
         scaler_status: :class:`~trajscale.ScalerStatus` bits per period.
         metrics: The result's metrics and the run's own (``outcome``,
             ``reflex``, ``approach_time``, ``periods``, ``lost_cycles``,
-            ``work_us_mean``, ``work_us_p99``, ``work_us_max``,
-            ``torque_sent_usage``, ``torque_rate_sent_usage``).
+            ``work_us_mean``, ``work_us_p50``, ``work_us_p99``,
+            ``work_us_max``, ``torque_sent_usage``, ``torque_rate_sent_usage``,
+            ``realtime_priority``: the loop's ``SCHED_FIFO`` priority, or
+            ``None`` where it ran at its ordinary one).
     """
 
     outcome: str
@@ -167,6 +179,7 @@ def run_on_robot(
     use_filter: bool = True,
     duration: float | None = None,
     approach_timeout: float = APPROACH_TIMEOUT,
+    realtime_priority: int | None = LOOP_PRIORITY,
     on_period=None,
 ) -> RobotRun:
     """Run a config on a robot through ``client``.
@@ -187,6 +200,9 @@ def run_on_robot(
         duration: Longest time on the path [s]; default the config's
             simulation duration.
         approach_timeout: Longest approach onto the path's start [s].
+        realtime_priority: The loop thread's ``SCHED_FIFO`` priority during
+            the motion (restored after it), where the operating system grants
+            it; ``None`` keeps the thread's own scheduling.
         on_period: Called as ``on_period(k, state)`` after each period's
             torque is sent (for tests: a stall, a fault).
 
@@ -227,6 +243,7 @@ def run_on_robot(
     t0 = t_path = last_tau = None
     clock = time.perf_counter
     collecting = gc.isenabled()
+    restore = granted = None
     try:
         first = client.connect()
         on_path = bool(np.all(np.abs(first.q - q_start) <= ON_START))
@@ -243,6 +260,7 @@ def run_on_robot(
         gc.collect()
         gc.freeze()
         gc.disable()
+        restore, granted = _realtime(realtime_priority)
         client.start()
         while True:
             state = client.read()
@@ -289,11 +307,33 @@ def run_on_robot(
         outcome, error = exc.kind, exc
     finally:
         client.close()
+        if restore is not None:
+            os.sched_setscheduler(0, *restore)
         if collecting:
             gc.enable()
         gc.unfreeze()
-    return _run(rec, robot, scenario.path, use_filter, follow, outcome, error,
-                client.lost_cycles(), t_path, t0)  # fmt: skip
+    run = _run(rec, robot, scenario.path, use_filter, follow, outcome, error,
+               client.lost_cycles(), t_path, t0)  # fmt: skip
+    run.metrics["realtime_priority"] = granted
+    return run
+
+
+def _realtime(priority: int | None):
+    """Run the calling thread at ``SCHED_FIFO`` ``priority``, if granted.
+
+    Returns:
+        ``(restore, granted)``: the thread's former ``(policy, param)`` and
+        the priority granted, or ``(None, None)`` (not asked, not permitted,
+        or no such scheduler here).
+    """
+    if priority is None or not hasattr(os, "sched_setscheduler"):
+        return None, None
+    try:
+        former = (os.sched_getscheduler(0), os.sched_getparam(0))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+    except OSError:  # not permitted (no CAP_SYS_NICE, no RLIMIT_RTPRIO)
+        return None, None
+    return former, int(priority)
 
 
 def _applied(scaler: OnlineScaler, tau) -> None:
@@ -397,6 +437,7 @@ def _run_metrics(robot, t, work, tau_sent, lost) -> dict[str, Any]:
         us = 1e6 * work
         out.update(
             work_us_mean=float(us.mean()),
+            work_us_p50=float(np.percentile(us, 50)),
             work_us_p99=float(np.percentile(us, 99)),
             work_us_max=float(us.max()),
         )
