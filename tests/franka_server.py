@@ -12,6 +12,7 @@ model it serves is the very file trajscale loads as robot ``fr3``
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -37,10 +38,9 @@ SERVER_PRIORITY = 70
 
 def _real_time() -> None:
     """In the server's process before exec: its priority, where permitted."""
-    try:
+    # Not permitted (or no such scheduler): the ordinary priority.
+    with contextlib.suppress(AttributeError, OSError):
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(SERVER_PRIORITY))
-    except (AttributeError, OSError):  # not permitted: the ordinary priority
-        pass
 
 
 #: What the environment of its own installs (the version tested).
