@@ -9,6 +9,8 @@ against franka-sim is tests/test_franka.py.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -152,3 +154,40 @@ def test_a_period_other_than_the_robots_is_refused_up_front(pendulum):
     with pytest.raises(ConfigError, match="controller.period"):
         run_on_robot(cfg, client, scenario=scenario)
     assert client.sent == []
+
+
+class WatchedClient(PlantClient):
+    """Records the loop thread's scheduling policy and priority each period."""
+
+    def read(self):
+        self.policies.append((os.sched_getscheduler(0), os.sched_getparam(0)))
+        return super().read()
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="no sched_* here")
+def test_the_motion_runs_at_the_granted_real_time_priority_then_restored(pendulum):
+    from trajscale.clients.loop import LOOP_PRIORITY
+
+    cfg, scenario = pendulum
+    former = (os.sched_getscheduler(0), os.sched_getparam(0))
+    client = WatchedClient(scenario.robot, scenario.path.evaluate(0.0)[0])
+    client.policies = []
+    run = run_on_robot(cfg, client, scenario=scenario, duration=0.2)
+    granted = run.metrics["realtime_priority"]
+    assert granted in (None, LOOP_PRIORITY)
+    during = {(p, param.sched_priority) for p, param in client.policies}
+    if granted is None:  # not permitted here: the thread's own scheduling
+        assert during == {(former[0], former[1].sched_priority)}
+    else:
+        assert during == {(os.SCHED_FIFO, LOOP_PRIORITY)}
+    assert (os.sched_getscheduler(0), os.sched_getparam(0)) == former  # restored
+    # Not asked: the thread's own scheduling throughout.
+    client = WatchedClient(scenario.robot, scenario.path.evaluate(0.0)[0])
+    client.policies = []
+    run = run_on_robot(
+        cfg, client, scenario=scenario, duration=0.2, realtime_priority=None
+    )
+    assert run.metrics["realtime_priority"] is None
+    assert {(p, a.sched_priority) for p, a in client.policies} == {
+        (former[0], former[1].sched_priority)
+    }
