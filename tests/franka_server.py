@@ -25,6 +25,10 @@ from pathlib import Path
 HOST = "127.0.0.1"
 PORT = 1337
 STARTUP_TIMEOUT = 60.0  # [s]
+#: How long a stopped server (SIGINT) may take before it is killed [s]: at
+#: its real-time priority, after a motion, it did not exit on SIGINT within
+#: 20 s at four of the suite's teardowns.
+STOP_TIMEOUT = 3.0
 
 
 #: franka-sim's real-time priority (``SCHED_FIFO``), below the loop's
@@ -152,7 +156,7 @@ class FrankaSim:
         if self.process is not None and self.process.poll() is None:
             os.killpg(self.process.pid, signal.SIGINT)
             try:
-                self.process.wait(20)
+                self.process.wait(STOP_TIMEOUT)
             except subprocess.TimeoutExpired:
                 os.killpg(self.process.pid, signal.SIGKILL)
                 self.process.wait(10)
