@@ -33,7 +33,9 @@ time_law:
 # torque-rate stage held the command in 87 % of the periods on the path at
 # 50 rad/s, joints 1 and 3 (axes nearly aligned at q2 = -0.3) riding it in a
 # limit cycle (7.2e-3 rad, or joint_velocity_violation after the arrival);
-# at 30 rad/s in 16 to 28 %, 0.8e-3 to 1.4e-3 rad from the measured state.
+# at 30 rad/s in 16 to 28 %, 0.8e-3 to 3.2e-3 rad from the measured state.
+# Offline, a command two periods late does the same at 50 rad/s (4.2e-3 rad),
+# three trip the torque range; franka-sim's figures fit a delay of about two.
 controller:
   bandwidth: 30
   period: 1.0e-3
