@@ -191,3 +191,16 @@ def test_the_motion_runs_at_the_granted_real_time_priority_then_restored(pendulu
     assert {(p, a.sched_priority) for p, a in client.policies} == {
         (former[0], former[1].sched_priority)
     }
+
+
+@pytest.mark.parametrize("priority", [0, 100, 50.0, "80"])
+def test_a_bad_real_time_priority_is_refused_before_the_robot_is_touched(
+    pendulum, priority
+):
+    from trajscale.exceptions import TrajscaleError
+
+    cfg, scenario = pendulum
+    client = PlantClient(scenario.robot, scenario.path.evaluate(0.0)[0])
+    with pytest.raises(TrajscaleError, match="realtime_priority"):
+        run_on_robot(cfg, client, scenario=scenario, realtime_priority=priority)
+    assert client.sent == [] and not client.closed

@@ -211,10 +211,10 @@ def run_on_robot(
         its ``error`` (nothing is sent after it).
 
     Raises:
-        TrajscaleError: The config cannot be built, or its period is not
-            the robot's.
+        TrajscaleError: The config cannot be built, its period is not the
+            robot's, or ``realtime_priority`` is not from 1 to 99.
     """
-    from ..exceptions import ConfigError
+    from ..exceptions import ConfigError, TrajscaleError
 
     scenario = cfg.build() if scenario is None else scenario
     robot = scenario.robot
@@ -226,6 +226,13 @@ def run_on_robot(
             hint=f"set controller.period: {client.period}",
         )
     duration = cfg.simulation.duration if duration is None else float(duration)
+    if realtime_priority is not None and not (
+        isinstance(realtime_priority, int) and 1 <= realtime_priority <= 99
+    ):
+        raise TrajscaleError(
+            f"realtime_priority = {realtime_priority!r}: expected an integer "
+            "SCHED_FIFO priority from 1 to 99, or None"
+        )
     # Both scalers are built before the robot is touched: their tables take
     # far longer than a period.
     # The approach's scaler refuses any start beyond ON_START (the path's
