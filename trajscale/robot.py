@@ -35,6 +35,7 @@ import yaml
 
 from . import _profiles
 from ._mjcf import build_mjcf, is_mjcf
+from ._packaged import package_registry, packaged_model
 from ._resources import robots_dir
 from ._robot_checks import (
     HIGHER_ORDER_LIMITS,
@@ -277,6 +278,8 @@ def available_robots() -> dict[str, str]:
     }
     for name, entry in _erd_registry().items():
         out[name] = f"example-robot-data: {entry.get('description', name)}"
+    for name, entry in package_registry().items():
+        out[name] = f"{entry['package']}: {entry.get('description', name)}"
     return out
 
 
@@ -403,6 +406,11 @@ def load_robot(
     elif (robots_dir() / f"{spec_str}.urdf").is_file():
         urdf_path = robots_dir() / f"{spec_str}.urdf"
         package_dirs, name, source = [str(robots_dir())], spec_str, str(urdf_path)
+    elif spec_str in package_registry():
+        urdf_path = packaged_model(spec_str)
+        registry_entry = package_registry()[spec_str]
+        package_dirs, name = [str(urdf_path.parent)], spec_str
+        source = f"{registry_entry['package']}:{registry_entry['file']}"
     else:
         found = _erd_urdf(spec_str)
         if found is None:
