@@ -569,3 +569,76 @@ def test_command_stage_is_the_reference_bit_for_bit():
         assert np.array_equal(outs[0][0], outs[1][0]) and outs[0][1] == outs[1][1]
         hits += outs[0][1]
     assert hits > 100
+
+
+@compiled
+@pytest.mark.parametrize("name", ["panda_spline.yaml", "panda_franka.yaml"])
+def test_the_compiled_period_writes_into_no_python_object(name):
+    """``FollowCore.run`` returns what it computed: the scaler's kept bounds
+    and the leg's ``jerk`` and ``finished`` are as they were after it (the
+    filter alone moved, by its own ``step``), and ``apply_follow`` then
+    keeps the Command's bounds, as the Python period does."""
+    from trajscale import OnlineScaler, Plant, load_config
+    from trajscale._resources import configs_dir
+    from trajscale.follow import apply_follow
+
+    cfg = load_config(configs_dir() / name)
+    sc = cfg.build()
+    scaler = OnlineScaler(
+        sc.robot, sc.path, sc.time_law, **sc.gains, period=cfg.controller.period,
+        guard=cfg.filter.guard_option, third_order=dict(cfg.filter.third_order),
+    )  # fmt: skip
+    plant = Plant(sc.robot, sc.path.evaluate(0.0)[0])
+    for _ in range(60):  # past the start check: the common case runs
+        q, v = plant.measure()
+        plant.advance(scaler.update(q, v).tau, cfg.controller.period, brake=False)
+    leg = scaler._main
+    leg.jerk, leg.finished = 123.0, False
+    before = scaler._bounds
+    x0 = scaler.filter.x
+    q, v = plant.measure()
+    out = scaler._fast.run(q, v, scaler.k, leg.t_origin, leg.x_end, leg.finished)
+    assert type(out) is not tuple, "the common case did not run"
+    assert scaler._bounds is before and leg.jerk == 123.0 and leg.finished is False
+    assert scaler.filter.x > x0  # stepped through its API
+    apply_follow(scaler, leg, out)
+    assert scaler._bounds is out.bounds
+    assert leg.jerk == (123.0 if scaler.jerk_limits is None else out.x_dddot)
+
+
+@compiled
+def test_the_compiled_period_setup_names_what_is_wrong():
+    """``FollowCore`` takes one :class:`~trajscale.follow.FollowSetup`; a
+    missing field or a part that is not a compiled core is a clear error
+    naming the field, raised at setup (never in a period)."""
+    import dataclasses
+
+    from trajscale import OnlineScaler, load_config
+    from trajscale._resources import configs_dir
+    from trajscale.command import Command
+    from trajscale.follow import FollowSetup
+
+    cfg = load_config(configs_dir() / "panda_spline.yaml")
+    sc = cfg.build()
+    scaler = OnlineScaler(sc.robot, sc.path, sc.time_law, **sc.gains, period=1e-3)
+    m = scaler._main
+    setup = FollowSetup(
+        screen=scaler.screen, estimator=scaler.estimator, residual=scaler.residual,
+        filter=scaler.filter, time_law=sc.time_law, command=Command,
+        jerk_limits=None, loop=scaler.estimates, stage=None, period=1e-3,
+        duration=sc.time_law.duration, x_final=sc.path.x_final,
+        position_low=scaler.limits.low, position_high=scaler.limits.high,
+        start_tolerance=scaler.start_tolerance, v_floor=np.ones(sc.robot.n),
+        lead=m.lead, lead_time=m.lead_time, infeasible_status=1,
+    )  # fmt: skip
+    _period.FollowCore(setup)  # accepted
+    with pytest.raises(TypeError, match="no field 'screen'"):
+        _period.FollowCore(object())
+    with pytest.raises(TypeError, match=r"FollowSetup\.estimator: expected a compiled"):
+        _period.FollowCore(dataclasses.replace(setup, estimator=scaler.screen))
+    with pytest.raises(ValueError, match="start_tolerance: expected 7 numbers"):
+        _period.FollowCore(dataclasses.replace(setup, start_tolerance=[0.1, 0.2]))
+    with pytest.raises(TypeError, match=r"FollowSetup\.command: expected a callable"):
+        _period.FollowCore(dataclasses.replace(setup, command=1.0))
+    with pytest.raises(RuntimeError, match="not set up"):
+        _period.FollowCore.__new__(_period.FollowCore).run(0, 0, 0, 0.0, 0.0, False)

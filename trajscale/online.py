@@ -46,6 +46,7 @@ from .estimates import (
     LoopEstimates,
 )
 from .filter import Bounds, FilterStatus, VSFilter
+from .follow import FollowSetup, apply_follow
 from .guard import VelocityGuard
 from .jerkfilter import JerkStatus
 from .legs import LEAD, LEAD_TIME, Leg, lead_options
@@ -354,18 +355,21 @@ class OnlineScaler:
         #: estimates and the stage too.
         self._fast = None
         if _period is not None and use_filter and self.observer is None:
-            self._fast = _period.FollowCore()
-            self._fast._setup(
-                self.screen, self.estimator, self.residual, self.filter, self._main,
-                Command, self.jerk_limits, T, time_law.duration, path.x_final,
-                self.limits.low, self.limits.high, self.start_tolerance,
-                np.asarray(self._v_floor), (
-                    _F.SENSOR_OFFSET, _F.TORQUE_SATURATED, _F.INFEASIBLE,
-                    _F.MODEL_MISMATCH, _F.FINISHED,
-                ),
-                _INFEASIBLE,
+            main = self._main
+            self._fast = _period.FollowCore(
+                FollowSetup(
+                    screen=self.screen, estimator=self.estimator,
+                    residual=self.residual, filter=self.filter,
+                    time_law=time_law, command=Command,
+                    jerk_limits=self.jerk_limits, loop=self.estimates,
+                    stage=self.stage, period=T, duration=time_law.duration,
+                    x_final=path.x_final, position_low=self.limits.low,
+                    position_high=self.limits.high,
+                    start_tolerance=self.start_tolerance,
+                    v_floor=np.asarray(self._v_floor), lead=main.lead,
+                    lead_time=main.lead_time, infeasible_status=_INFEASIBLE,
+                )
             )  # fmt: skip
-            self._fast._set_loop(self.estimates, self.stage, _F.RATE_LIMITED)
 
     # ------------------------------------------------------------------ API
 
@@ -469,8 +473,10 @@ class OnlineScaler:
             # order, over the same kernels. It hands back the screen's
             # verdict where the readings are not clean or a limit trips, and
             # the period goes on here.
-            out = fast.run(self, q, q_dot, self.k)
+            leg = self._main
+            out = fast.run(q, q_dot, self.k, leg.t_origin, leg.x_end, leg.finished)
             if type(out) is not tuple:
+                apply_follow(self, leg, out)  # what it computed, kept
                 self.k += 1
                 self._tau_applied = out.tau
                 self._last = out

@@ -8,7 +8,7 @@
  *   path.c      trajscale.path.Spline.evaluate and Ellipse.evaluate
  *   limits.c    trajscale.monitor.LimitMonitor.tripped and all_within
  *   local.c     trajscale.pathlimits.PyLocalBounds
- *   follow.c    trajscale.online.OnlineScaler's common period (kernels.h)
+ *   follow.c    trajscale.follow (FollowSetup) and OnlineScaler's common period
  *   module.c    the module.
  * Where the reference uses NumPy's matrix product the sums here run in
  * index order: equal to it within rounding, not always bit for bit.

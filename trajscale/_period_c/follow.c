@@ -1,50 +1,62 @@
 /* The online period's common case, compiled: OnlineScaler._update and
- * _follow (trajscale/online.py, the reference) with Leg.step, for a tracking
- * period whose readings pass the screen, in second order (the paper's
- * filter) or third (the jerk filter, its step called as Leg.step does).
+ * py_follow (trajscale/follow.py, the reference) with Leg.step, for a
+ * tracking period whose readings pass the screen, in second order (the
+ * paper's filter) or third (the jerk filter, its step called as Leg.step
+ * does).
  *
- * FollowCore.run(scaler, q, q_dot, k) screens the readings; where they are
- * not clean (bad, jumped, a sensor step, a run of unusable ones) or a joint
- * trips its position limit, it returns the screen's (bad, jump, step) and
- * the period goes on in Python from there, as if it had screened them
- * itself. Otherwise it runs the period as _follow does, in its order, with
- * the same kernels (the estimator, the filter's step, the torque, the
- * residual, FINISHED's test and latch), and returns the Command. In the third
- * order the leg's lead governor (legs.lead_cap) gives the step its v_cap. The caller checks
- * the rest of the common case first (tracking the main leg, no start check
- * pending, no observer, no clock event: see OnlineScaler._fast_period).
+ * FollowCore(setup) takes one trajscale.follow.FollowSetup: its fields are
+ * read by name once, there (the parts of the period, its constants, the
+ * status bits; documented beside the dataclass). run(q, q_dot, k, t_origin,
+ * x_end, finished), with the main leg's state of this period, screens the
+ * readings; where they are not clean (bad, jumped, a sensor step, a run of
+ * unusable ones) or a joint trips its position limit, it returns the
+ * screen's (bad, jump, step) and the period goes on in Python from there, as
+ * if it had screened them itself. Otherwise it runs the period as py_follow
+ * does, in its order, with the same kernels (the estimator, the filter's
+ * step, the torque, the residual, FINISHED's test), and returns the Command.
+ * In the third order the leg's lead governor (legs.lead_cap) gives the step
+ * its v_cap. The caller checks the rest of the common case first (tracking
+ * the main leg, no start check pending, no observer, no clock event: see
+ * OnlineScaler._update).
  *
- * With _set_loop(loop, stage, rate_bit) it runs the loop's estimates
- * (loop.c) as _follow does: the state estimate on the screened readings
- * before the terms, the disturbance estimate after them (counted in the
- * bounds, fed forward), the torque-rate stage on the saturated torque, and
- * the prediction for the next period.
+ * It writes into no Python object: what the period changes outside the
+ * parts it owns is in the Command (the bounds kept, FINISHED's latch, the
+ * jerk), and the paper filter's exact stop at x_end is left to the caller
+ * (follow.py: apply_follow), which sees the filter past it; the filter is
+ * stepped and read through its own API (step, x, x_dot, u, status_code; in
+ * the third order a_mean and bounds).
+ *
+ * With the setup's loop and stage it runs the loop's estimates (loop.c) as
+ * py_follow does: the state estimate on the screened readings before the
+ * terms, the disturbance estimate after them (counted in the bounds, fed
+ * forward), the torque-rate stage on the saturated torque, and the
+ * prediction for the next period.
  */
 #include "kernels.h"
 
+#define FOLLOW_OBJECTS 9
+
 typedef struct {
     PyObject_HEAD
-    PyObject *screen, *estimator, *residual, *filter, *leg, *command, *jerk_limits;
-    double period, duration, x_final;
+    /* FOLLOW_OBJECTS references, in this order (traverse, clear). */
+    PyObject *screen, *estimator, *residual, *filter, *time_law, *command, *jerk_limits;
+    PyObject *loop, *stage; /* LoopCore, StageCore, or NULL */
+    double period, duration, x_final, lead, lead_time;
+    int has_lead; /* 0: lead None, no governor */
     Py_ssize_t n;
     double *low, *high, *start_tol, *v_floor;
-    long f_offset, f_saturated, f_infeasible, f_mismatch, f_finished, infeasible;
-    PyObject *loop, *stage; /* LoopCore, StageCore, or NULL */
-    long f_rate;
+    long f_offset, f_saturated, f_infeasible, f_mismatch, f_finished, f_rate, infeasible;
 } Follow;
 
-static PyObject *s_vel_max, *s_x, *s_x_dot, *s_u, *s_status_code, *s_t_origin, *s_x_end,
-    *s_jerk, *s_step, *s_bounds, *s_r, *s_time_law, *s_evaluate, *s_bounds3, *s_a_mean,
-    *s_lead, *s_lead_time, *s_finished, *k_v_cap;
+static PyObject *s_vel_max, *s_x, *s_x_dot, *s_u, *s_status_code, *s_step, *s_r,
+    *s_evaluate, *s_bounds3, *s_a_mean, *k_v_cap;
 
 static int
 follow_traverse(Follow *f, visitproc visit, void *arg)
 {
     PyObject **o = &f->screen;
-    for (int i = 0; i < 7; i++)
+    for (int i = 0; i < FOLLOW_OBJECTS; i++)
         Py_VISIT(o[i]);
-    Py_VISIT(f->loop);
-    Py_VISIT(f->stage);
     return 0;
 }
 
@@ -52,10 +64,8 @@ static int
 follow_clear(Follow *f)
 {
     PyObject **o = &f->screen;
-    for (int i = 0; i < 7; i++)
+    for (int i = 0; i < FOLLOW_OBJECTS; i++)
         Py_CLEAR(o[i]);
-    Py_CLEAR(f->loop);
-    Py_CLEAR(f->stage);
     return 0;
 }
 
@@ -68,91 +78,173 @@ follow_dealloc(Follow *f)
     Py_TYPE(f)->tp_free((PyObject *)f);
 }
 
-/* _setup(screen, estimator, residual, filter, leg, command, jerk_limits,
- *        period, duration, x_final, low, high, start_tolerance, v_floor,
- *        (offset, saturated, infeasible, mismatch, finished), infeasible_mask):
- * jerk_limits None for the second order (the paper's filter), else the
- * third order's limits (the filter a JerkFilter). */
+/* The setup's field `name` (a new reference), or NULL with the error. */
 static PyObject *
-follow_setup(Follow *f, PyObject *args)
+field(PyObject *setup, const char *name)
 {
-    PyObject *objs[7], *low, *high, *tol, *vfl;
-    double period, duration, x_final;
-    long bits[5], mask;
-    if (!PyArg_ParseTuple(args, "O!O!O!OOOOdddOOOO(lllll)l", &ScreenType, &objs[0],
-                          &EstimatorType, &objs[1], &ResidualType, &objs[2], &objs[3],
-                          &objs[4], &objs[5], &objs[6], &period, &duration, &x_final,
-                          &low, &high, &tol, &vfl, &bits[0], &bits[1], &bits[2],
-                          &bits[3], &bits[4], &mask))
-        return NULL;
-    Py_ssize_t n = ((Screen *)objs[0])->n;
-    if (n <= 0 || ((Estimator *)objs[1])->n != n || ((Residual *)objs[2])->n != n) {
+    PyObject *v = PyObject_GetAttrString(setup, name);
+    if (v == NULL && PyErr_ExceptionMatches(PyExc_AttributeError)) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_TypeError,
+                     "FollowCore(setup): the setup has no field '%s' (give a "
+                     "trajscale.follow.FollowSetup)", name);
+    }
+    return v;
+}
+
+static int
+field_double(PyObject *setup, const char *name, double *out)
+{
+    PyObject *v = field(setup, name);
+    if (v == NULL)
+        return -1;
+    *out = PyFloat_AsDouble(v);
+    Py_DECREF(v);
+    return (*out == -1.0 && PyErr_Occurred()) ? -1 : 0;
+}
+
+static int
+field_long(PyObject *setup, const char *name, long *out)
+{
+    PyObject *v = field(setup, name);
+    if (v == NULL)
+        return -1;
+    *out = PyLong_AsLong(v);
+    Py_DECREF(v);
+    return (*out == -1 && PyErr_Occurred()) ? -1 : 0;
+}
+
+static int
+field_vec(PyObject *setup, const char *name, double *out, Py_ssize_t n)
+{
+    PyObject *v = field(setup, name);
+    if (v == NULL)
+        return -1;
+    int r = vec_need(v, out, n, name);
+    Py_DECREF(v);
+    return r;
+}
+
+/* The setup's field `name`: an instance of `type` (or None where `none`
+ * is allowed: *out NULL), set up for n joints (n < 0: any, *n_out set). */
+static int
+field_core(PyObject *setup, const char *name, PyTypeObject *type, int none,
+           PyObject **out)
+{
+    PyObject *v = field(setup, name);
+    if (v == NULL)
+        return -1;
+    if (none && v == Py_None) {
+        Py_DECREF(v);
+        *out = NULL;
+        return 0;
+    }
+    if (!PyObject_TypeCheck(v, type)) {
+        PyErr_Format(PyExc_TypeError, "FollowSetup.%s: expected a compiled %s%s, got %R",
+                     name, type->tp_name, none ? " or None" : "", Py_TYPE(v));
+        Py_DECREF(v);
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
+/* FollowCore(setup): the setup's fields, read once (see FollowSetup). */
+static int
+follow_init(Follow *f, PyObject *args, PyObject *kwds)
+{
+    PyObject *setup;
+    static char *kwlist[] = {"setup", NULL};
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "O:FollowCore", kwlist, &setup))
+        return -1;
+    PyObject *o[FOLLOW_OBJECTS] = {NULL};
+    double *vecs = NULL;
+    if (field_core(setup, "screen", &ScreenType, 0, &o[0]) < 0 ||
+        field_core(setup, "estimator", &EstimatorType, 0, &o[1]) < 0 ||
+        field_core(setup, "residual", &ResidualType, 0, &o[2]) < 0 ||
+        (o[3] = field(setup, "filter")) == NULL ||
+        (o[4] = field(setup, "time_law")) == NULL ||
+        (o[5] = field(setup, "command")) == NULL ||
+        (o[6] = field(setup, "jerk_limits")) == NULL ||
+        field_core(setup, "loop", &LoopType, 1, &o[7]) < 0 ||
+        field_core(setup, "stage", &StageType, 1, &o[8]) < 0)
+        goto fail;
+    if (o[6] == Py_None)
+        Py_CLEAR(o[6]);
+    Py_ssize_t n = ((Screen *)o[0])->n;
+    if (n <= 0 || ((Estimator *)o[1])->n != n || ((Residual *)o[2])->n != n ||
+        (o[7] != NULL && (((Loop *)o[7])->block == NULL || ((Loop *)o[7])->n != n)) ||
+        (o[8] != NULL && (((Stage *)o[8])->block == NULL || ((Stage *)o[8])->n != n))) {
         PyErr_SetString(PyExc_ValueError,
-                        "FollowCore: the screen, estimator and residual of one robot");
-        return NULL;
+                        "FollowSetup: the screen, estimator, residual, loop and stage "
+                        "set up, and of one robot");
+        goto fail;
     }
-    PyMem_Free(f->low);
-    f->low = PyMem_Calloc(4 * (size_t)n, sizeof(double));
-    if (f->low == NULL)
-        return PyErr_NoMemory();
-    f->high = f->low + n;
-    f->start_tol = f->low + 2 * n;
-    f->v_floor = f->low + 3 * n;
-    f->n = n;
-    if (vec_need(low, f->low, n, "low") < 0 || vec_need(high, f->high, n, "high") < 0 ||
-        vec_need(tol, f->start_tol, n, "start_tolerance") < 0 ||
-        vec_need(vfl, f->v_floor, n, "v_floor") < 0)
-        return NULL;
-    if (objs[6] == Py_None)
-        objs[6] = NULL;
+    if (!PyCallable_Check(o[5])) {
+        PyErr_SetString(PyExc_TypeError, "FollowSetup.command: expected a callable");
+        goto fail;
+    }
+    double period, duration, x_final, lead_time, lead = NAN;
+    long bits[7];
+    const char *bit_names[7] = {"sensor_offset_flag", "saturated_flag", "infeasible_flag",
+                                "mismatch_flag",      "finished_flag",  "rate_limited_flag",
+                                "infeasible_status"};
+    if (field_double(setup, "period", &period) < 0 ||
+        field_double(setup, "duration", &duration) < 0 ||
+        field_double(setup, "x_final", &x_final) < 0 ||
+        field_double(setup, "lead_time", &lead_time) < 0)
+        goto fail;
+    PyObject *lo = field(setup, "lead");
+    if (lo == NULL)
+        goto fail;
+    int has_lead = lo != Py_None;
+    if (has_lead)
+        lead = PyFloat_AsDouble(lo);
+    Py_DECREF(lo);
+    if (has_lead && lead == -1.0 && PyErr_Occurred())
+        goto fail;
+    for (int i = 0; i < 7; i++)
+        if (field_long(setup, bit_names[i], &bits[i]) < 0)
+            goto fail;
+    vecs = PyMem_Calloc(4 * (size_t)n, sizeof(double));
+    if (vecs == NULL) {
+        PyErr_NoMemory();
+        goto fail;
+    }
+    if (field_vec(setup, "position_low", vecs, n) < 0 ||
+        field_vec(setup, "position_high", vecs + n, n) < 0 ||
+        field_vec(setup, "start_tolerance", vecs + 2 * n, n) < 0 ||
+        field_vec(setup, "v_floor", vecs + 3 * n, n) < 0)
+        goto fail;
+    /* All read: the core takes them. */
     PyObject **slots = &f->screen;
-    for (int i = 0; i < 7; i++) {
-        Py_XINCREF(objs[i]);
-        Py_XSETREF(slots[i], objs[i]);
-    }
+    for (int i = 0; i < FOLLOW_OBJECTS; i++)
+        Py_XSETREF(slots[i], o[i]);
+    PyMem_Free(f->low);
+    f->low = vecs;
+    f->high = vecs + n;
+    f->start_tol = vecs + 2 * n;
+    f->v_floor = vecs + 3 * n;
+    f->n = n;
     f->period = period;
     f->duration = duration;
     f->x_final = x_final;
+    f->lead = lead;
+    f->lead_time = lead_time;
+    f->has_lead = has_lead;
     f->f_offset = bits[0];
     f->f_saturated = bits[1];
     f->f_infeasible = bits[2];
     f->f_mismatch = bits[3];
     f->f_finished = bits[4];
-    f->infeasible = mask;
-    Py_RETURN_NONE;
-}
-
-/* _set_loop(loop, stage, rate_bit): the loop's estimates and the torque-rate
- * stage (each None: none). */
-static PyObject *
-follow_set_loop(Follow *f, PyObject *args)
-{
-    PyObject *loop, *stage;
-    long bit;
-    if (!PyArg_ParseTuple(args, "OOl", &loop, &stage, &bit))
-        return NULL;
-    if ((loop != Py_None && !PyObject_TypeCheck(loop, &LoopType)) ||
-        (stage != Py_None && !PyObject_TypeCheck(stage, &StageType))) {
-        PyErr_SetString(PyExc_TypeError,
-                        "_set_loop(LoopCore | None, StageCore | None, bit)");
-        return NULL;
-    }
-    if ((loop != Py_None &&
-         (((Loop *)loop)->block == NULL || ((Loop *)loop)->n != f->n)) ||
-        (stage != Py_None &&
-         (((Stage *)stage)->block == NULL || ((Stage *)stage)->n != f->n))) {
-        PyErr_SetString(PyExc_ValueError,
-                        "_set_loop: set up, and of this robot (after _setup)");
-        return NULL;
-    }
-    loop = loop == Py_None ? NULL : loop;
-    stage = stage == Py_None ? NULL : stage;
-    Py_XINCREF(loop);
-    Py_XSETREF(f->loop, loop);
-    Py_XINCREF(stage);
-    Py_XSETREF(f->stage, stage);
-    f->f_rate = bit;
-    Py_RETURN_NONE;
+    f->f_rate = bits[5];
+    f->infeasible = bits[6];
+    return 0;
+fail:
+    for (int i = 0; i < FOLLOW_OBJECTS; i++)
+        Py_XDECREF(o[i]);
+    PyMem_Free(vecs);
+    return -1;
 }
 
 static int
@@ -183,15 +275,22 @@ law_at(PyObject *law, double t, double *out)
     return (*out == -1.0 && PyErr_Occurred()) ? -1 : 0;
 }
 
-/* OnlineScaler._finished after the step: the leg done, the arm at rest there. */
+/* OnlineScaler._finished after the step: the leg done, the arm at rest
+ * there; `stopped`: the paper filter's exact stop at x_end is due (the
+ * caller makes it), so the filter is read as it will be, at (x_end, 0). */
 static int
-finished(Follow *f, Screen *s, Estimator *e, double t_k, double t_origin, int *out)
+finished(Follow *f, Screen *s, Estimator *e, double t_k, double t_origin, int stopped,
+         double x_end, int *out)
 {
     double x, xd, u;
     *out = 0;
     if (get_double(f->filter, s_x_dot, &xd) < 0 || get_double(f->filter, s_u, &u) < 0 ||
         get_double(f->filter, s_x, &x) < 0)
         return -1;
+    if (stopped) {
+        x = x_end;
+        xd = 0.0;
+    }
     if (!(xd == 0.0 && u == 0.0 && t_k - t_origin >= f->duration && x >= f->x_final))
         return 0;
     const double *g = e->c_work; /* Gamma(x) of the period's terms */
@@ -208,21 +307,11 @@ finished(Follow *f, Screen *s, Estimator *e, double t_k, double t_origin, int *o
 /* legs.lead_cap on the period's terms (Gamma, Gamma' in e->c_work) and the
  * screened readings, the sums in the same order: the filter's velocity
  * ceiling, INFINITY where there is none or the leg has no governor. */
-static int
-lead_cap(Follow *f, Screen *s, Estimator *e, double *out)
+static double
+lead_cap(Follow *f, Screen *s, Estimator *e)
 {
-    *out = INFINITY;
-    PyObject *lo = PyObject_GetAttr(f->leg, s_lead);
-    if (lo == NULL)
-        return -1;
-    if (lo == Py_None) {
-        Py_DECREF(lo);
-        return 0;
-    }
-    double lead = PyFloat_AsDouble(lo), lead_time;
-    Py_DECREF(lo);
-    if ((lead == -1.0 && PyErr_Occurred()) || get_double(f->leg, s_lead_time, &lead_time) < 0)
-        return -1;
+    if (!f->has_lead)
+        return INFINITY;
     const double *g = e->c_work, *dg = g + f->n;
     double num = 0.0, vel = 0.0, den = 0.0;
     for (Py_ssize_t i = 0; i < f->n; i++) {
@@ -231,34 +320,44 @@ lead_cap(Follow *f, Screen *s, Estimator *e, double *out)
         den += dg[i] * dg[i];
     }
     if (!(den > 1e-300))
-        return 0;
-    double ahead = num / den, room = lead / sqrt(den);
+        return INFINITY;
+    double ahead = num / den, room = f->lead / sqrt(den);
     if (!(ahead > 0.5 * room))
-        return 0;
-    *out = py_max(vel / den + (room - ahead) / lead_time, 0.05 * room / lead_time);
-    return 0;
+        return INFINITY;
+    return py_max(vel / den + (room - ahead) / f->lead_time, 0.05 * room / f->lead_time);
 }
 
-/* run(scaler, q, q_dot, k) -> Command, or (bad, jump, step) for Python. */
+/* run(q, q_dot, k, t_origin, x_end, finished) -> Command, or (bad, jump,
+ * step) for Python: the readings, the period's count, and the main leg's
+ * Leg.t_origin [s], Leg.x_end [path units] and Leg.finished. */
 static PyObject *
 follow_run(Follow *f, PyObject *const *args, Py_ssize_t nargs)
 {
-    if (nargs != 4) {
-        PyErr_SetString(PyExc_TypeError, "run(scaler, q, q_dot, k)");
+    if (nargs != 6) {
+        PyErr_SetString(PyExc_TypeError, "run(q, q_dot, k, t_origin, x_end, finished)");
         return NULL;
     }
     if (f->screen == NULL) {
-        PyErr_SetString(PyExc_RuntimeError, "FollowCore: _setup() not called");
+        PyErr_SetString(PyExc_RuntimeError, "FollowCore: not set up (FollowCore(setup))");
         return NULL;
     }
-    long long k = PyLong_AsLongLong(args[3]);
+    long long k = PyLong_AsLongLong(args[2]);
     if (k == -1 && PyErr_Occurred())
+        return NULL;
+    double t_origin = PyFloat_AsDouble(args[3]);
+    if (t_origin == -1.0 && PyErr_Occurred())
+        return NULL;
+    double x_end = PyFloat_AsDouble(args[4]);
+    if (x_end == -1.0 && PyErr_Occurred())
+        return NULL;
+    int done_here = PyObject_IsTrue(args[5]); /* FINISHED latched on the leg */
+    if (done_here < 0)
         return NULL;
     Screen *s = (Screen *)f->screen;
     Estimator *e = (Estimator *)f->estimator;
     Py_ssize_t n = f->n;
     int bad, jump, step;
-    if (screen_run(s, args[1], args[2], k, &bad, &jump, &step) < 0)
+    if (screen_run(s, args[0], args[1], k, &bad, &jump, &step) < 0)
         return NULL;
     int clean = !(bad || jump || step || s->position_run || s->velocity_run);
     if (clean) /* LimitMonitor.tripped */
@@ -278,8 +377,10 @@ follow_run(Follow *f, PyObject *const *args, Py_ssize_t nargs)
     Py_INCREF(qd);
     PyObject *result = NULL, *bounds = NULL, *r_o = NULL, *rd_o = NULL, *u_o = NULL;
     PyObject *st_o = NULL, *tc = NULL, *ta = NULL, *x_o = NULL, *xd_o = NULL;
-    PyObject *fl_o = NULL, *jerk = NULL, *law = NULL, *b2ff = NULL;
-    double T = f->period, x, xd, t_origin, x_end, r, r_next, fx;
+    PyObject *fl_o = NULL, *jerk = NULL, *b2ff = NULL;
+    PyObject *law = f->time_law;
+    double T = f->period, x, xd, r, r_next, fx, jerk_v = 0.0;
+    int stopped = 0; /* the exact stop at x_end due (second order) */
     double stackbuf[7 * 16];
     double *corr = n <= 16 ? stackbuf : PyMem_Malloc(7 * (size_t)n * sizeof(double));
     if (corr == NULL) {
@@ -336,13 +437,7 @@ follow_run(Follow *f, PyObject *const *args, Py_ssize_t nargs)
             Py_SETREF(bounds, nb);
         }
     }
-    if (get_double(f->leg, s_t_origin, &t_origin) < 0 ||
-        get_double(f->leg, s_x_end, &x_end) < 0)
-        goto done;
     double t = t_k - t_origin;
-    law = PyObject_GetAttr(f->leg, s_time_law);
-    if (law == NULL)
-        goto done;
     double u;
     if (f->jerk_limits == NULL) {
         if (law_at(law, t, &r) < 0 || law_at(law, t + T, &r_next) < 0)
@@ -362,16 +457,7 @@ follow_run(Follow *f, PyObject *const *args, Py_ssize_t nargs)
             goto done;
         if (get_double(f->filter, s_x, &fx) < 0)
             goto done;
-        if (fx >= x_end) { /* the exact stop at the path end */
-            PyObject *xe = PyFloat_FromDouble(x_end), *zero = PyFloat_FromDouble(0.0);
-            int bad_set = xe == NULL || zero == NULL ||
-                          PyObject_SetAttr(f->filter, s_x, xe) < 0 ||
-                          PyObject_SetAttr(f->filter, s_x_dot, zero) < 0;
-            Py_XDECREF(xe);
-            Py_XDECREF(zero);
-            if (bad_set)
-                goto done;
-        }
+        stopped = fx >= x_end; /* the exact stop at the path end: the caller's */
     }
     else {
         /* Leg.reference3, then the jerk filter's step on the nominal terms. */
@@ -410,9 +496,8 @@ follow_run(Follow *f, PyObject *const *args, Py_ssize_t nargs)
             Py_XDECREF(rdd_o);
             goto done;
         }
-        double v_cap;
-        PyObject *cap_o = NULL;
-        if (lead_cap(f, s, e, &v_cap) < 0 || (cap_o = PyFloat_FromDouble(v_cap)) == NULL) {
+        PyObject *cap_o = PyFloat_FromDouble(lead_cap(f, s, e));
+        if (cap_o == NULL) {
             Py_DECREF(rdd_o);
             goto done;
         }
@@ -422,9 +507,9 @@ follow_run(Follow *f, PyObject *const *args, Py_ssize_t nargs)
         Py_DECREF(cap_o);
         if (jo == NULL)
             goto done;
-        int set = PyObject_SetAttr(f->leg, s_jerk, jo);
+        jerk_v = PyFloat_AsDouble(jo); /* Leg.jerk: returned, in the Command */
         Py_DECREF(jo);
-        if (set < 0)
+        if (jerk_v == -1.0 && PyErr_Occurred())
             goto done;
         PyObject *fb = PyObject_GetAttr(f->filter, s_bounds3);
         if (fb == NULL)
@@ -463,9 +548,8 @@ follow_run(Follow *f, PyObject *const *args, Py_ssize_t nargs)
     long status = PyLong_AsLong(st_o);
     if (status == -1 && PyErr_Occurred())
         goto done;
-    /* _follow: the bounds kept, the torque, the flags, the residual. */
-    if (PyObject_SetAttr(args[0], s_bounds, bounds) < 0)
-        goto done;
+    /* py_follow: the torque, the flags, the residual (the bounds kept by the
+     * caller from the Command). */
     int saturated;
     if (estimator_torque(e, u, &tc, &ta, &saturated, corr, model) < 0)
         goto done;
@@ -500,26 +584,15 @@ follow_run(Follow *f, PyObject *const *args, Py_ssize_t nargs)
                        has_comp ? comp : NULL, e->c_work + 3 * n);
     if (residual_run((Residual *)f->residual, corr, model))
         flags |= f->f_mismatch;
-    /* FINISHED latched on the leg (until a resume or a new leg). */
-    PyObject *latch = PyObject_GetAttr(f->leg, s_finished);
-    if (latch == NULL)
+    /* FINISHED (the caller latches it on the leg: until a resume or a new leg). */
+    if (!done_here && finished(f, s, e, t_k, t_origin, stopped, x_end, &done_here) < 0)
         goto done;
-    int done_here = PyObject_IsTrue(latch);
-    Py_DECREF(latch);
-    if (done_here < 0)
-        goto done;
-    if (!done_here) {
-        if (finished(f, s, e, t_k, t_origin, &done_here) < 0)
-            goto done;
-        if (done_here && PyObject_SetAttr(f->leg, s_finished, Py_True) < 0)
-            goto done;
-    }
     if (done_here)
         flags |= f->f_finished;
     x_o = PyFloat_FromDouble(x);
     xd_o = PyFloat_FromDouble(xd);
     fl_o = PyLong_FromLong(flags);
-    jerk = PyObject_GetAttr(f->leg, s_jerk);
+    jerk = PyFloat_FromDouble(jerk_v);
     if (x_o == NULL || xd_o == NULL || fl_o == NULL || jerk == NULL)
         goto done;
     PyObject *ff = e->b2_ff;
@@ -538,19 +611,16 @@ done:
         PyMem_Free(corr);
     Py_DECREF(q);
     Py_DECREF(qd);
-    PyObject *tmp[] = {bounds, r_o, rd_o, u_o, st_o, tc,  ta,
-                       x_o,    xd_o, fl_o, jerk, law,  b2ff};
+    PyObject *tmp[] = {bounds, r_o, rd_o, u_o, st_o, tc, ta, x_o, xd_o, fl_o, jerk, b2ff};
     for (size_t i = 0; i < sizeof(tmp) / sizeof(tmp[0]); i++)
         Py_XDECREF(tmp[i]);
     return result;
 }
 
 static PyMethodDef follow_methods[] = {
-    {"_setup", (PyCFunction)follow_setup, METH_VARARGS, "The period's parts."},
-    {"_set_loop", (PyCFunction)follow_set_loop, METH_VARARGS,
-     "_set_loop(loop, stage, rate_bit): the loop's estimates and stage (or None)."},
     {"run", (PyCFunction)(void (*)(void))follow_run, METH_FASTCALL,
-     "run(scaler, q, q_dot, k) -> Command, or (bad, jump, step) for Python."},
+     "run(q, q_dot, k, t_origin, x_end, finished) -> Command, or (bad, jump, step) "
+     "for Python."},
     {NULL},
 };
 
@@ -559,8 +629,10 @@ PyTypeObject FollowType = {
     .tp_name = "trajscale._period.FollowCore",
     .tp_basicsize = sizeof(Follow),
     .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC,
-    .tp_doc = "The online period's common case (see trajscale.online).",
+    .tp_doc = "FollowCore(setup): the online period's common case (see "
+              "trajscale.follow.FollowSetup).",
     .tp_new = PyType_GenericNew,
+    .tp_init = (initproc)follow_init,
     .tp_dealloc = (destructor)follow_dealloc,
     .tp_traverse = (traverseproc)follow_traverse,
     .tp_clear = (inquiry)follow_clear,
@@ -573,12 +645,11 @@ follow_intern(void)
     struct {
         PyObject **slot;
         const char *name;
-    } names[] = {{&s_vel_max, "vel_max"}, {&s_x, "x"},           {&s_x_dot, "x_dot"},   {&s_u, "u"},
-                 {&s_status_code, "status_code"}, {&s_t_origin, "t_origin"},
-                 {&s_x_end, "x_end"},   {&s_jerk, "jerk"},     {&s_step, "step"},
-                 {&s_bounds, "_bounds"}, {&s_r, "r"},       {&s_time_law, "time_law"},
-                 {&s_evaluate, "evaluate"}, {&s_bounds3, "bounds"}, {&s_a_mean, "a_mean"},
-                 {&s_lead, "lead"}, {&s_lead_time, "lead_time"}, {&s_finished, "finished"}};
+    } names[] = {{&s_vel_max, "vel_max"},         {&s_x, "x"},
+                 {&s_x_dot, "x_dot"},             {&s_u, "u"},
+                 {&s_status_code, "status_code"}, {&s_step, "step"},
+                 {&s_r, "r"},                     {&s_evaluate, "evaluate"},
+                 {&s_bounds3, "bounds"},          {&s_a_mean, "a_mean"}};
     for (size_t i = 0; i < sizeof(names) / sizeof(names[0]); i++)
         if ((*names[i].slot = PyUnicode_InternFromString(names[i].name)) == NULL)
             return -1;
