@@ -244,7 +244,7 @@ def test_paths_evaluate_as_their_references():
         # end's Gamma'' = 0 is a cancellation, its rounding of that size).
         sizes = [np.abs(d).max() for d in path.sample(np.linspace(0, path.x_final, 99))]
         for x in np.r_[rng.uniform(-0.5, path.x_final + 0.5, 500), 0.0, path.x_final]:
-            out = zip(path.evaluate(x), path._evaluate_py(x), sizes, strict=True)
+            out = zip(path.evaluate(x), path._py_evaluate(x), sizes, strict=True)
             for a, b, size in out:
                 close(a, b, scale=size)
 
@@ -259,7 +259,7 @@ def test_the_limit_monitor_trips_as_its_reference():
     for _ in range(2000):
         q = rng.uniform(mon.low - 0.1, mon.high + 0.1)
         v = rng.normal(0.0, 1.0, 6)
-        assert mon.tripped(q, v) == mon._tripped_py(q, v)
+        assert mon.tripped(q, v) == mon._py_tripped(q, v)
         tripped += mon.tripped(q, v) >= 0
     assert 0 < tripped < 2000
     within = 0

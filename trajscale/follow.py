@@ -18,9 +18,140 @@ from typing import Any
 
 import numpy as np
 
-from .command import ScalerStatus
+from .command import Command, ScalerStatus
+from .command import _Bits as _F
+from .filter import FilterStatus
+from .jerkfilter import JerkStatus
+from .modes import _STOP, _TRACK
+from .monitor import all_within
 
-__all__ = ["FollowSetup", "apply_follow"]
+__all__ = ["FollowPeriod", "FollowSetup", "apply_follow"]
+
+#: The filter status bits of an infeasible step (either order's filter).
+_INFEASIBLE = int(FilterStatus.INFEASIBLE) | int(JerkStatus.INFEASIBLE)
+
+
+class FollowPeriod:
+    """The tracking period of :class:`~trajscale.online.OnlineScaler` (a base).
+
+    Not used alone: its methods run on the scaler's state.
+    """
+
+    def _py_follow(self, q, q_dot, flags: int) -> Command:
+        """Track (or brake along) the current leg: bounds, filter, torque.
+
+        The Python reference of the compiled common case (``FollowCore``),
+        and the period wherever that does not apply.
+        """
+        T = self.period
+        leg = self._leg
+        kbe = leg.estimator
+        t_k = self.k * T
+        comp = None
+        if self.observer is not None:
+            comp = -self.observer.update(q, q_dot, self._tau_applied)
+        q_fb, v_fb = q, q_dot  # what the feedback sees
+        est = self.estimates
+        if est is not None:
+            q_fb, v_fb = est.feedback(q, q_dot, self.screen)
+        seen, found = comp, []
+        if est is not None and est.bandwidth > 0.0 and self.use_filter:
+
+            def comp_now():  # needs this period's H and desired velocity
+                c = est.disturbance(kbe.h, kbe.v_path, v_fb)
+                found.append(c)
+                return c if seen is None else seen + c
+
+            comp = comp_now
+        if self.use_filter:
+            x, x_dot, u, r, bounds, status = leg.step(
+                t_k, T, q_fb, v_fb, self._mode == _STOP, comp
+            )
+            if found:
+                comp = found[0] if seen is None else seen + found[0]
+            else:
+                comp = seen
+        else:
+            r, x_dot, u = self.time_law.evaluate(t_k)
+            x = r
+            bounds = kbe.update(x, x_dot, q_fb, v_fb)
+            status = 0
+        self._bounds = bounds
+        # Non-finite torque: FloatingPointError -> INTERNAL_ERROR.
+        tau_cmd, tau, saturated, correction, model_torque = kbe.command(u)
+        if comp is not None:
+            tau_cmd = tau_cmd + comp
+            correction = correction + comp
+            if not np.all(np.isfinite(tau_cmd)):
+                raise FloatingPointError("non-finite torque")
+            tau = np.minimum(np.maximum(tau_cmd, self._tau_min), self._tau_max)
+            saturated = bool(np.any(np.abs(tau_cmd) > self._tau_max))
+        if saturated:
+            flags |= _F.TORQUE_SATURATED
+        if status & _INFEASIBLE:
+            flags |= _F.INFEASIBLE
+        if self.stage is not None:
+            tau, limited = self.stage.apply(tau)
+            if limited:
+                flags |= _F.RATE_LIMITED
+        if est is not None:
+            est.predict(
+                kbe.dq_path, kbe.ddq_path, x_dot, u, tau, model_torque, comp, kbe.h
+            )
+        # The residual counts only while the scaled path is tracked: stops
+        # and approaches have transients of their own, and the unscaled
+        # comparison loses its path to the limits, not to the model.
+        if (
+            self.use_filter
+            and self._mode == _TRACK
+            and not leg.approach
+            and self.residual.update(correction, model_torque)
+        ):
+            flags |= _F.MODEL_MISMATCH
+        if leg.approach:
+            flags |= _F.APPROACH
+            if leg.done(t_k) and self._mode == _TRACK:
+                self._leg = self._main  # on the path: track it from here
+                self._main.retime(t_k + T)
+        elif self._mode == _TRACK and (
+            leg.finished or self._finished(t_k, x, u, q, q_dot, kbe)
+        ):
+            leg.finished = True  # latched: until a resume or a new leg
+            flags |= _F.FINISHED
+        dg = kbe.dq_path
+        return Command(
+            q_d=kbe.q_path,
+            q_dot_d=kbe.v_path,
+            tau_cmd=tau_cmd,
+            tau=tau,
+            x=x,
+            x_dot=x_dot,
+            x_ddot=u,
+            r=r,
+            bounds=bounds,
+            filter_status=status,
+            status=self._status(flags),
+            dq_path=dg,
+            ddq_path=kbe.ddq_path,
+            b1=kbe.b1,
+            b2_ff=kbe.b2_ff if comp is None else kbe.b2_ff + comp,
+            x_dddot=leg.jerk,
+        )
+
+    def _finished(self, t, x, u, q, q_dot, kbe) -> bool:
+        """The time-law and the filter at the end, the measured arm at rest there."""
+        if self.use_filter:
+            if not self._leg.done(t):
+                return False
+        elif not (t >= self.time_law.duration and x >= self.path.x_final):
+            return False
+        v_tol = [
+            max(f, 4.0 * s)
+            for f, s in zip(self._v_floor, self.screen.noise_v.mean, strict=True)
+        ]
+        return all_within(kbe.q_path, q, self.start_tolerance) and all_within(
+            q_dot, None, v_tol
+        )
 
 
 @dataclass(frozen=True)

@@ -135,9 +135,9 @@ class LimitMonitor:
         """
         if _period is not None:  # compiled, the same test
             return _period.limit_tripped(q, q_dot, self.low, self.high)
-        return self._tripped_py(q, q_dot)
+        return self._py_tripped(q, q_dot)
 
-    def _tripped_py(self, q: np.ndarray, q_dot: np.ndarray) -> int:
+    def _py_tripped(self, q: np.ndarray, q_dot: np.ndarray) -> int:
         for i, (x, v, lo, hi) in enumerate(
             zip(q.tolist(), q_dot.tolist(), self._low, self._high, strict=True)
         ):

@@ -173,11 +173,11 @@ class Ellipse(Path):
         self._offset = np.r_[self.center, np.zeros(2 * self.n)]
 
     def evaluate(self, x):
-        if _period is not None:  # compiled: _evaluate_py's numbers, a tenth the cost
+        if _period is not None:  # compiled: _py_evaluate's numbers, a tenth the cost
             return _period.ellipse_evaluate(self.center, self.axis_a, self.axis_b, x)
-        return self._evaluate_py(x)
+        return self._py_evaluate(x)
 
-    def _evaluate_py(self, x):
+    def _py_evaluate(self, x):
         out = self._offset + self._basis @ (math.cos(x), math.sin(x))
         n = self.n
         return out[:n], out[n : 2 * n], out[2 * n :]
@@ -364,11 +364,11 @@ class Spline(Path):
         return min(max(i, 0), len(self._breaks) - 2)
 
     def evaluate(self, x):
-        if _period is not None:  # compiled: _evaluate_py's numbers, a tenth the cost
+        if _period is not None:  # compiled: _py_evaluate's numbers, a tenth the cost
             return _period.spline_evaluate(self._coef, self._knots_c, x)
-        return self._evaluate_py(x)
+        return self._py_evaluate(x)
 
-    def _evaluate_py(self, x):
+    def _py_evaluate(self, x):
         i = self._segment(x)
         t = x - self._breaks[i]
         t2 = t * t

@@ -5,7 +5,7 @@
  * and one RNEA through Pinocchio's Python functions, then the arithmetic
  * of (9)-(15), the joint acceleration limits and the guard, in the
  * reference's order; _terms_c() is terms(). _command_c(u) is the period's
- * torque from the same terms (OnlineScaler._follow's arithmetic).
+ * torque from the same terms (FollowPeriod._py_follow's arithmetic).
  */
 #include "kernels.h"
 
@@ -582,7 +582,7 @@ estimator_run(Estimator *e, double x, double xd, PyObject *q, PyObject *q_dot)
 /* The period's torque: tau_cmd = b1 u + b2, tau it saturated at the
  * actuator's limit, whether any joint was beyond it, the feedback b2 - b2_ff
  * (into correction) and tau_cmd less it (into model). A non-finite torque
- * is a FloatingPointError, as OnlineScaler._follow's. */
+ * is a FloatingPointError, as FollowPeriod._py_follow's. */
 int
 estimator_torque(Estimator *e, double u, PyObject **tau_cmd, PyObject **tau,
                  int *saturated, double *c, double *m)

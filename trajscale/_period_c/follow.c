@@ -1,8 +1,8 @@
 /* The online period's common case, compiled: OnlineScaler._update and
- * py_follow (trajscale/follow.py, the reference) with Leg.step, for a
- * tracking period whose readings pass the screen, in second order (the
- * paper's filter) or third (the jerk filter, its step called as Leg.step
- * does).
+ * FollowPeriod._py_follow (trajscale/follow.py, the reference) with
+ * Leg.step, for a tracking period whose readings pass the screen, in second
+ * order (the paper's filter) or third (the jerk filter, its step called as
+ * Leg.step does).
  *
  * FollowCore(setup) takes one trajscale.follow.FollowSetup: its fields are
  * read by name once, there (the parts of the period, its constants, the
@@ -11,7 +11,7 @@
  * readings; where they are not clean (bad, jumped, a sensor step, a run of
  * unusable ones) or a joint trips its position limit, it returns the
  * screen's (bad, jump, step) and the period goes on in Python from there, as
- * if it had screened them itself. Otherwise it runs the period as py_follow
+ * if it had screened them itself. Otherwise it runs the period as _py_follow
  * does, in its order, with the same kernels (the estimator, the filter's
  * step, the torque, the residual, FINISHED's test), and returns the Command.
  * In the third order the leg's lead governor (legs.lead_cap) gives the step
@@ -27,7 +27,7 @@
  * the third order a_mean and bounds).
  *
  * With the setup's loop and stage it runs the loop's estimates (loop.c) as
- * py_follow does: the state estimate on the screened readings before the
+ * _py_follow does: the state estimate on the screened readings before the
  * terms, the disturbance estimate after them (counted in the bounds, fed
  * forward), the torque-rate stage on the saturated torque, and the
  * prediction for the next period.
@@ -548,7 +548,7 @@ follow_run(Follow *f, PyObject *const *args, Py_ssize_t nargs)
     long status = PyLong_AsLong(st_o);
     if (status == -1 && PyErr_Occurred())
         goto done;
-    /* py_follow: the torque, the flags, the residual (the bounds kept by the
+    /* _py_follow: the torque, the flags, the residual (the bounds kept by the
      * caller from the Command). */
     int saturated;
     if (estimator_torque(e, u, &tc, &ta, &saturated, corr, model) < 0)
