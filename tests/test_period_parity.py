@@ -576,11 +576,10 @@ def test_command_stage_is_the_reference_bit_for_bit():
 def test_the_compiled_period_writes_into_no_python_object(name):
     """``FollowCore.run`` returns what it computed: the scaler's kept bounds
     and the leg's ``jerk`` and ``finished`` are as they were after it (the
-    filter alone moved, by its own ``step``), and ``apply_follow`` then
+    filter alone moved, by its own ``step``), and ``_apply_follow`` then
     keeps the Command's bounds, as the Python period does."""
     from trajscale import OnlineScaler, Plant, load_config
     from trajscale._resources import configs_dir
-    from trajscale.follow import apply_follow
 
     cfg = load_config(configs_dir() / name)
     sc = cfg.build()
@@ -601,7 +600,7 @@ def test_the_compiled_period_writes_into_no_python_object(name):
     assert type(out) is not tuple, "the common case did not run"
     assert scaler._bounds is before and leg.jerk == 123.0 and leg.finished is False
     assert scaler.filter.x > x0  # stepped through its API
-    apply_follow(scaler, leg, out)
+    scaler._apply_follow(leg, out)
     assert scaler._bounds is out.bounds
     assert leg.jerk == (123.0 if scaler.jerk_limits is None else out.x_dddot)
 

@@ -154,13 +154,16 @@ class BoundsEstimator(_Base):
         if self._compiled:
             mask = weighted if self.weighted is not None else ()
             self._setup(
-                self._model, self._data, pin.crba, pin.rnea, path.evaluate,
-                _new_bounds, self.kp, self.kv, self._damping, self._friction,
-                self._tau_max,
-                self._vel_max, [i for i, _ in self._acc],
-                np.array([a for _, a in self._acc], dtype=float),
-                0 if self.weighted is None else 1 if self.weighted is True else 2,
-                mask, self._actuator,
+                model=self._model, data=self._data, crba=pin.crba, rnea=pin.rnea,
+                evaluate=path.evaluate, new_bounds=_new_bounds, kp=self.kp,
+                kv=self.kv, damping=self._damping, friction=self._friction,
+                tau_max=self._tau_max, vel_max=self._vel_max,
+                acc_idx=[i for i, _ in self._acc],
+                acc_lim=np.array([a for _, a in self._acc], dtype=float),
+                weighting=(
+                    0 if self.weighted is None else 1 if self.weighted is True else 2
+                ),
+                mask=mask, actuator=self._actuator,
             )  # fmt: skip
             # The compiled period, called as the reference's methods are.
             self.update = self._update_c

@@ -248,7 +248,9 @@ if _period is not None:
         def __init__(self, torque_limit, torque_rate_limit, period: float) -> None:
             limit = np.asarray(torque_limit, dtype=float)
             step = _step(torque_rate_limit, period)
-            self._setup(limit, np.broadcast_to(step, limit.shape).copy())
+            self._setup(
+                torque_limit=limit, step=np.broadcast_to(step, limit.shape).copy()
+            )
 
 else:
     CommandStage = PyCommandStage  # type: ignore[misc]

@@ -377,9 +377,9 @@ if _period is not None:
         ) -> None:
             _check_bandwidth(bandwidth, period)
             self._setup(
-                int(n), float(period), float(bandwidth), bool(state),
-                np.asarray(v_hold, dtype=float), float(acceleration_noise),
-                int(refresh),
+                n=int(n), period=float(period), bandwidth=float(bandwidth),
+                state=bool(state), v_hold=np.asarray(v_hold, dtype=float),
+                acceleration_noise=float(acceleration_noise), refresh=int(refresh),
             )  # fmt: skip
 
 else:

@@ -7,8 +7,9 @@ transcription of that reference, equal to it bit for bit
 (``tests/test_period_parity.py``). The kernel gets what it needs through one
 explicit setup, :class:`FollowSetup`, built once by the scaler; per period it
 takes the readings and the main leg's state and returns the
-:class:`~trajscale.command.Command`, writing into no Python object:
-:func:`apply_follow` keeps what the period changed.
+:class:`~trajscale.command.Command`; it sets no Python attribute (the
+filter is stepped through its API), and
+:meth:`FollowPeriod._apply_follow` keeps what else the period changed.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from .jerkfilter import JerkStatus
 from .modes import _STOP, _TRACK
 from .monitor import all_within
 
-__all__ = ["FollowPeriod", "FollowSetup", "apply_follow"]
+__all__ = ["FollowPeriod", "FollowSetup"]
 
 #: The filter status bits of an infeasible step (either order's filter).
 _INFEASIBLE = int(FilterStatus.INFEASIBLE) | int(JerkStatus.INFEASIBLE)
@@ -34,7 +35,9 @@ _INFEASIBLE = int(FilterStatus.INFEASIBLE) | int(JerkStatus.INFEASIBLE)
 class FollowPeriod:
     """The tracking period of :class:`~trajscale.online.OnlineScaler` (a base).
 
-    Not used alone: its methods run on the scaler's state.
+    Not used alone: its methods run on the scaler's state. The period is
+    :meth:`_py_follow`; where the compiled common case ran instead,
+    :meth:`_apply_follow` keeps what it returned.
     """
 
     def _py_follow(self, q, q_dot, flags: int) -> Command:
@@ -137,6 +140,28 @@ class FollowPeriod:
             b2_ff=kbe.b2_ff if comp is None else kbe.b2_ff + comp,
             x_dddot=leg.jerk,
         )
+
+    def _apply_follow(self, leg, cmd: Command) -> None:
+        """Keep what the compiled period computed and wrote nowhere.
+
+        The bounds of the period (held through a stop or a missed period),
+        the leg's path jerk and its ``FINISHED`` latch, and the paper
+        filter's exact stop at the leg's ``x_end``
+        (:meth:`~trajscale.legs.Leg.step`), as the reference makes them.
+
+        Args:
+            leg: The main leg, the one the kernel ran.
+            cmd: The period's :class:`~trajscale.command.Command`.
+        """
+        self._bounds = cmd.bounds
+        if cmd.status & _FINISHED:
+            leg.finished = True  # latched: until a resume or a new leg
+        if self.jerk_limits is not None:
+            leg.jerk = cmd.x_dddot
+            return
+        f = leg.filter
+        if f.x >= leg.x_end:  # the exact stop at the path end
+            f.x, f.x_dot = leg.x_end, 0.0
 
     def _finished(self, t, x, u, q, q_dot, kbe) -> bool:
         """The time-law and the filter at the end, the measured arm at rest there."""
@@ -241,30 +266,6 @@ class FollowSetup:
     mismatch_flag: int = int(ScalerStatus.MODEL_MISMATCH)
     finished_flag: int = int(ScalerStatus.FINISHED)
     rate_limited_flag: int = int(ScalerStatus.RATE_LIMITED)
-
-
-def apply_follow(scaler, leg, cmd) -> None:
-    """Keep what a compiled period computed and wrote nowhere.
-
-    The bounds of the period (held through a stop or a missed period), the
-    leg's path jerk and its ``FINISHED`` latch, and the paper filter's exact
-    stop at the leg's ``x_end`` (:meth:`~trajscale.legs.Leg.step`), as the
-    reference makes them.
-
-    Args:
-        scaler: The :class:`~trajscale.online.OnlineScaler`.
-        leg: Its main leg, the one the kernel ran.
-        cmd: The period's :class:`~trajscale.command.Command`.
-    """
-    scaler._bounds = cmd.bounds
-    if cmd.status & _FINISHED:
-        leg.finished = True  # latched: until a resume or a new leg
-    if scaler.jerk_limits is not None:
-        leg.jerk = cmd.x_dddot
-        return
-    f = leg.filter
-    if f.x >= leg.x_end:  # the exact stop at the path end
-        f.x, f.x_dot = leg.x_end, 0.0
 
 
 _FINISHED = int(ScalerStatus.FINISHED)

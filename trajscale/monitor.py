@@ -270,8 +270,9 @@ if _period is not None:
         ) -> None:
             alpha, persist, gain = _residual_constants(period, time_constant)
             self._setup(
-                np.asarray(torque_limit, dtype=float), alpha, persist, gain,
-                float(tolerance), float(floor),
+                limit=np.asarray(torque_limit, dtype=float), alpha=alpha,
+                persist=persist, noise_gain=gain, tolerance=float(tolerance),
+                floor=float(floor),
             )  # fmt: skip
 
 else:

@@ -50,7 +50,7 @@ from .estimates import (
     LoopEstimates,
 )
 from .filter import Bounds, VSFilter
-from .follow import _INFEASIBLE, FollowPeriod, FollowSetup, apply_follow
+from .follow import _INFEASIBLE, FollowPeriod, FollowSetup
 from .guard import VelocityGuard
 from .legs import LEAD, LEAD_TIME, Leg, lead_options
 from .modes import _HOLD, _OFF, _STOP, _STOPPED, _TRACK, ScalerModes
@@ -473,7 +473,7 @@ class OnlineScaler(ScalerModes, FollowPeriod):
             leg = self._main
             out = fast.run(q, q_dot, self.k, leg.t_origin, leg.x_end, leg.finished)
             if type(out) is not tuple:
-                apply_follow(self, leg, out)  # what it computed, kept
+                self._apply_follow(leg, out)  # what it computed, kept
                 self.k += 1
                 self._tau_applied = out.tau
                 self._last = out

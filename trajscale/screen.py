@@ -374,10 +374,12 @@ if _period is not None:
                 robot, period, jump_tolerance, confirm=confirm, kappa=kappa,
                 warmup=warmup,
             )  # fmt: skip
-            self._setup(
-                ref.period, ref.base, ref.vmax, ref.v_plausible, ref.q_low,
-                ref.q_high, ref.noise_q.floor, ref.noise_v.floor, ref.confirm,
-                ref.kappa, ref.warmup, ref.noise_q.window, ref.noise_q.clip,
+            self._setup(  # the reference's constants, by name
+                period=ref.period, base=ref.base, vmax=ref.vmax,
+                v_plausible=ref.v_plausible, q_low=ref.q_low, q_high=ref.q_high,
+                floor_q=ref.noise_q.floor, floor_v=ref.noise_v.floor,
+                confirm=ref.confirm, kappa=ref.kappa, warmup=ref.warmup,
+                window=ref.noise_q.window, clip=ref.noise_q.clip,
             )  # fmt: skip
 
         @property

@@ -10,6 +10,9 @@
  *   local.c     trajscale.pathlimits.PyLocalBounds
  *   follow.c    trajscale.follow (FollowSetup) and OnlineScaler's common period
  *   module.c    the module.
+ * Each kernel's constants arrive by one keyword call (_setup(name=...),
+ * the names the reference's; FollowCore: one trajscale.follow.FollowSetup)
+ * and no kernel writes into a Python object it does not own.
  * Where the reference uses NumPy's matrix product the sums here run in
  * index order: equal to it within rounding, not always bit for bit.
  */

@@ -53,14 +53,18 @@ estimator_dealloc(Estimator *e)
  * weighting 0 none, 1 every joint, 2 the joints of mask; actuator is the
  * torque limit the command saturates at [N or N m]. */
 static PyObject *
-estimator_setup(Estimator *e, PyObject *args)
+estimator_setup(Estimator *e, PyObject *args, PyObject *kwds)
 {
+    static char *kwlist[] = {"model", "data", "crba", "rnea", "evaluate", "new_bounds",
+                             "kp", "kv", "damping", "friction", "tau_max", "vel_max",
+                             "acc_idx", "acc_lim", "weighting", "mask", "actuator", NULL};
     PyObject *model, *data, *crba, *rnea, *evaluate, *nb, *kp, *kv, *damp, *fric;
     PyObject *tmax, *vmax, *aidx, *alim, *mask, *act;
     int weighting;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOOiOO", &model, &data, &crba, &rnea,
-                          &evaluate, &nb, &kp, &kv, &damp, &fric, &tmax, &vmax,
-                          &aidx, &alim, &weighting, &mask, &act))
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "OOOOOOOOOOOOOOiOO:_setup", kwlist,
+                                     &model, &data, &crba, &rnea, &evaluate, &nb, &kp,
+                                     &kv, &damp, &fric, &tmax, &vmax, &aidx, &alim,
+                                     &weighting, &mask, &act))
         return NULL;
     Py_ssize_t n = PyObject_Length(kp);
     Py_ssize_t na = PyObject_Length(aidx);
@@ -702,7 +706,8 @@ static PyGetSetDef estimator_getset[] = {
 };
 
 static PyMethodDef estimator_methods[] = {
-    {"_setup", (PyCFunction)estimator_setup, METH_VARARGS, "The constants."},
+    {"_setup", (PyCFunction)(void (*)(void))estimator_setup, METH_VARARGS | METH_KEYWORDS,
+     "The constants."},
     {"_set_guard", (PyCFunction)estimator_set_guard, METH_VARARGS,
      "_set_guard(table, inv_dx, x_final, period) or _set_guard(None)."},
     {"_set_actuator", (PyCFunction)estimator_set_actuator, METH_O,

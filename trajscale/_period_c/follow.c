@@ -19,12 +19,13 @@
  * the main leg, no start check pending, no observer, no clock event: see
  * OnlineScaler._update).
  *
- * It writes into no Python object: what the period changes outside the
- * parts it owns is in the Command (the bounds kept, FINISHED's latch, the
- * jerk), and the paper filter's exact stop at x_end is left to the caller
- * (follow.py: apply_follow), which sees the filter past it; the filter is
- * stepped and read through its own API (step, x, x_dot, u, status_code; in
- * the third order a_mean and bounds).
+ * It sets no Python attribute: the screen, estimator, residual, loop and
+ * stage are this module's cores, their state updated as their own methods
+ * do; the filter is stepped and read through its API (step, x, x_dot, u,
+ * status_code; in the third order a_mean and bounds); what else the period
+ * changes comes back in the Command (the bounds kept, FINISHED's latch, the
+ * jerk) for the caller to keep (FollowPeriod._apply_follow), which also makes
+ * the paper filter's exact stop at x_end (it sees the filter past it).
  *
  * With the setup's loop and stage it runs the loop's estimates (loop.c) as
  * _py_follow does: the state estimate on the screened readings before the

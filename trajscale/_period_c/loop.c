@@ -30,15 +30,17 @@ kalman_gain(double process, double noise)
 
 /* _setup(n, period, bandwidth, state, v_hold, acceleration_noise, refresh). */
 static PyObject *
-loop_setup(Loop *l, PyObject *args)
+loop_setup(Loop *l, PyObject *args, PyObject *kwds)
 {
+    static char *kwlist[] = {"n", "period", "bandwidth", "state", "v_hold",
+                             "acceleration_noise", "refresh", NULL};
     Py_ssize_t n;
     double period, bw, acc_noise;
     int state;
     long long refresh;
     PyObject *vh;
-    if (!PyArg_ParseTuple(args, "nddpOdL", &n, &period, &bw, &state, &vh, &acc_noise,
-                          &refresh))
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "nddpOdL:_setup", kwlist, &n, &period,
+                                     &bw, &state, &vh, &acc_noise, &refresh))
         return NULL;
     if (n <= 0 || !(bw * period >= 0.0 && bw * period < 1.0) || refresh < 1) {
         PyErr_SetString(PyExc_ValueError, "LoopCore: bad constants");
@@ -462,7 +464,8 @@ static PyGetSetDef loop_getset[] = {
 };
 
 static PyMethodDef loop_methods[] = {
-    {"_setup", (PyCFunction)loop_setup, METH_VARARGS, "The constants."},
+    {"_setup", (PyCFunction)(void (*)(void))loop_setup, METH_VARARGS | METH_KEYWORDS,
+     "The constants."},
     {"reset", (PyCFunction)loop_reset, METH_NOARGS, "Start again from the next reading."},
     {"feedback", (PyCFunction)(void (*)(void))loop_feedback, METH_FASTCALL,
      "feedback(q, q_dot, screen) -> (q_fb, v_fb)."},
@@ -496,10 +499,11 @@ stage_dealloc(Stage *s)
 
 /* _setup(torque_limit, step): step = torque_rate_limit * period. */
 static PyObject *
-stage_setup(Stage *s, PyObject *args)
+stage_setup(Stage *s, PyObject *args, PyObject *kwds)
 {
+    static char *kwlist[] = {"torque_limit", "step", NULL};
     PyObject *lim, *step;
-    if (!PyArg_ParseTuple(args, "OO", &lim, &step))
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "OO:_setup", kwlist, &lim, &step))
         return NULL;
     Py_ssize_t n = PyObject_Length(lim);
     if (n <= 0) {
@@ -610,7 +614,8 @@ static PyGetSetDef stage_getset[] = {
 };
 
 static PyMethodDef stage_methods[] = {
-    {"_setup", (PyCFunction)stage_setup, METH_VARARGS, "_setup(torque_limit, step)."},
+    {"_setup", (PyCFunction)(void (*)(void))stage_setup, METH_VARARGS | METH_KEYWORDS,
+     "_setup(torque_limit, step)."},
     {"apply", (PyCFunction)stage_apply, METH_O, "apply(tau) -> (sent, limited)."},
     {"reset", (PyCFunction)(void (*)(void))stage_reset, METH_FASTCALL,
      "reset(tau=None): forget (or set) the last torque sent."},

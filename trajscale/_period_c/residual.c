@@ -16,13 +16,15 @@ residual_dealloc(Residual *r)
 
 /* _setup(limit, alpha, persist, noise_gain, tolerance, floor). */
 static PyObject *
-residual_setup(Residual *r, PyObject *args)
+residual_setup(Residual *r, PyObject *args, PyObject *kwds)
 {
+    static char *kwlist[] = {"limit", "alpha", "persist", "noise_gain", "tolerance",
+                             "floor", NULL};
     PyObject *limit;
     double alpha, gain, tol, floor;
     long long persist;
-    if (!PyArg_ParseTuple(args, "OdLddd", &limit, &alpha, &persist, &gain, &tol,
-                          &floor))
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "OdLddd:_setup", kwlist, &limit, &alpha,
+                                     &persist, &gain, &tol, &floor))
         return NULL;
     Py_ssize_t n = PyObject_Length(limit);
     if (n <= 0) {
@@ -176,7 +178,8 @@ static PyMemberDef residual_members[] = {
 };
 
 static PyMethodDef residual_methods[] = {
-    {"_setup", (PyCFunction)residual_setup, METH_VARARGS, "The constants."},
+    {"_setup", (PyCFunction)(void (*)(void))residual_setup, METH_VARARGS | METH_KEYWORDS,
+     "The constants."},
     {"update", (PyCFunction)(void (*)(void))residual_update, METH_FASTCALL,
      "update(correction, model_torque) -> whether the residual is a mismatch."},
     {"reset", (PyCFunction)residual_reset, METH_NOARGS, "Forget the residual."},

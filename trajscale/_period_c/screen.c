@@ -57,14 +57,17 @@ screen_new(PyTypeObject *type, PyObject *args, PyObject *kw)
  *        confirm, kappa, warmup, window, clip): the constants and the
  * initial state (the reference's __init__). */
 static PyObject *
-screen_setup(Screen *s, PyObject *args)
+screen_setup(Screen *s, PyObject *args, PyObject *kwds)
 {
+    static char *kwlist[] = {"period", "base", "vmax", "v_plausible", "q_low", "q_high",
+                             "floor_q", "floor_v", "confirm", "kappa", "warmup", "window",
+                             "clip", NULL};
     PyObject *base, *vmax, *vpl, *qlo, *qhi, *fq, *fv;
     double period, kappa, clip;
     long long confirm, warmup, window;
-    if (!PyArg_ParseTuple(args, "dOOOOOOOLdLLd", &period, &base, &vmax, &vpl,
-                          &qlo, &qhi, &fq, &fv, &confirm, &kappa, &warmup,
-                          &window, &clip))
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "dOOOOOOOLdLLd:_setup", kwlist, &period,
+                                     &base, &vmax, &vpl, &qlo, &qhi, &fq, &fv, &confirm,
+                                     &kappa, &warmup, &window, &clip))
         return NULL;
     PyObject *seq = PySequence_Fast(base, "base: a sequence");
     if (seq == NULL)
@@ -506,7 +509,8 @@ static PyMemberDef screen_members[] = {
 };
 
 static PyMethodDef screen_methods[] = {
-    {"_setup", (PyCFunction)screen_setup, METH_VARARGS, "The constants."},
+    {"_setup", (PyCFunction)(void (*)(void))screen_setup, METH_VARARGS | METH_KEYWORDS,
+     "The constants."},
     {"screen", (PyCFunction)(void (*)(void))screen_screen, METH_FASTCALL,
      "screen(q, q_dot, k) -> (bad, jump, step)."},
     {"rebase", (PyCFunction)screen_rebase, METH_NOARGS,
