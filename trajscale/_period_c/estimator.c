@@ -5,7 +5,7 @@
  * and one RNEA through Pinocchio's Python functions, then the arithmetic
  * of (9)-(15), the joint acceleration limits and the guard, in the
  * reference's order; _terms_c() is terms(). _command_c(u) is the period's
- * torque from the same terms (OnlineScaler._follow's arithmetic).
+ * torque from the same terms (FollowPeriod._py_follow's arithmetic).
  */
 #include "kernels.h"
 
@@ -53,14 +53,18 @@ estimator_dealloc(Estimator *e)
  * weighting 0 none, 1 every joint, 2 the joints of mask; actuator is the
  * torque limit the command saturates at [N or N m]. */
 static PyObject *
-estimator_setup(Estimator *e, PyObject *args)
+estimator_setup(Estimator *e, PyObject *args, PyObject *kwds)
 {
+    static char *kwlist[] = {"model", "data", "crba", "rnea", "evaluate", "new_bounds",
+                             "kp", "kv", "damping", "friction", "tau_max", "vel_max",
+                             "acc_idx", "acc_lim", "weighting", "mask", "actuator", NULL};
     PyObject *model, *data, *crba, *rnea, *evaluate, *nb, *kp, *kv, *damp, *fric;
     PyObject *tmax, *vmax, *aidx, *alim, *mask, *act;
     int weighting;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOOiOO", &model, &data, &crba, &rnea,
-                          &evaluate, &nb, &kp, &kv, &damp, &fric, &tmax, &vmax,
-                          &aidx, &alim, &weighting, &mask, &act))
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "OOOOOOOOOOOOOOiOO:_setup", kwlist,
+                                     &model, &data, &crba, &rnea, &evaluate, &nb, &kp,
+                                     &kv, &damp, &fric, &tmax, &vmax, &aidx, &alim,
+                                     &weighting, &mask, &act))
         return NULL;
     Py_ssize_t n = PyObject_Length(kp);
     Py_ssize_t na = PyObject_Length(aidx);
@@ -582,7 +586,7 @@ estimator_run(Estimator *e, double x, double xd, PyObject *q, PyObject *q_dot)
 /* The period's torque: tau_cmd = b1 u + b2, tau it saturated at the
  * actuator's limit, whether any joint was beyond it, the feedback b2 - b2_ff
  * (into correction) and tau_cmd less it (into model). A non-finite torque
- * is a FloatingPointError, as OnlineScaler._follow's. */
+ * is a FloatingPointError, as FollowPeriod._py_follow's. */
 int
 estimator_torque(Estimator *e, double u, PyObject **tau_cmd, PyObject **tau,
                  int *saturated, double *c, double *m)
@@ -702,7 +706,8 @@ static PyGetSetDef estimator_getset[] = {
 };
 
 static PyMethodDef estimator_methods[] = {
-    {"_setup", (PyCFunction)estimator_setup, METH_VARARGS, "The constants."},
+    {"_setup", (PyCFunction)(void (*)(void))estimator_setup, METH_VARARGS | METH_KEYWORDS,
+     "The constants."},
     {"_set_guard", (PyCFunction)estimator_set_guard, METH_VARARGS,
      "_set_guard(table, inv_dx, x_final, period) or _set_guard(None)."},
     {"_set_actuator", (PyCFunction)estimator_set_actuator, METH_O,
