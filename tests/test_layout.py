@@ -22,10 +22,6 @@ MAX_LINES = 700
 #: Tighter limits of some modules (issue 23).
 LIMITS = {"sweeps/spec.py": 500}
 
-# Split by the lead in issue 23: remove each entry once its module is split.
-KNOWN_LARGE = {"online.py"}
-KNOWN_CIRCLES: list[set[str]] = []
-
 
 def _modules(root: pathlib.Path = ROOT) -> dict[str, pathlib.Path]:
     out = {}
@@ -131,7 +127,7 @@ def test_the_scan_finds_a_circle_and_resolves_relative_imports(tmp_path):
 
 
 def test_no_import_circle():
-    circles = [c for c in _circles(_graph(_modules())) if c not in KNOWN_CIRCLES]
+    circles = [c for c in _circles(_graph(_modules()))]
     assert not circles, "import circles: " + "; ".join(
         " <-> ".join(sorted(c)) for c in circles
     )
@@ -144,6 +140,4 @@ def test_module_size(path):
     lines = len(path.read_text(encoding="utf-8").splitlines())
     name = path.relative_to(ROOT).as_posix()
     most = LIMITS.get(name, MAX_LINES)
-    if name in KNOWN_LARGE and lines > most:
-        pytest.xfail(f"{lines} lines: split by the lead in issue 23")
     assert lines <= most, f"{name}: {lines} lines (at most {most})"
