@@ -319,6 +319,14 @@ class PyJerkFilter:
             j_lo = j_hi = 0.5 * (j_lo + j_hi)
         a_lo, a_hi = here.acceleration_bounds(v)
         self.bounds = (a_lo, a_hi, v_max)
+        if not a_lo < r_ddot < a_hi:
+            # A reference that speeds up (or slows down) harder than the bounds
+            # allow cannot be tracked: it is taken at its present velocity, as
+            # the paper's (31) saturates r_dot, so that the nominal law exists
+            # and chases it at the bounds (without, Ruckig has no solution and
+            # the shield's bang-bang jerk runs).
+            r_ddot = 0.0
+            status |= _Bits.RDOT_SATURATED
         # Near the end the limits are nearly constant: the nominal law's stop
         # within the end zone's constant bounds ends the motion exactly, and
         # the look-ahead has nothing to add.

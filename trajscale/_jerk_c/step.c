@@ -165,6 +165,10 @@ step_core(Jerk *f, const Limits *L, double r, double r_dot, double r_ddot, int b
     f->b_lo = a_lo;
     f->b_hi = a_hi;
     f->b_v = v_max;
+    if (!(a_lo < r_ddot && r_ddot < a_hi)) { /* untrackable: at its velocity */
+        r_ddot = 0.0;
+        status |= RDOT_SATURATED;
+    }
     int in_zone = L->kind == KIND_PATH && L->has_end && x >= L->zone_x;
     double plan = 1.0 - L->jerk_reserve;
     double pj_lo = plan * j_lo, pj_hi = plan * j_hi;
