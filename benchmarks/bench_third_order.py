@@ -39,11 +39,28 @@ from trajscale.config import Config
 from trajscale.online import OnlineScaler
 from trajscale.scaling import compute_metrics, run_config
 
+#: The cases, in the table's order.
+CASES = ("panda_franka", "panda spline", "panda spline 2", "xy jerk 50", "xy jerk 500")
+
+#: The second Panda spline's waypoints [rad] (the first is panda_spline.yaml's).
+SPLINE_2 = [
+    [0.0, -0.4, 0.0, -2.2, 0.0, 1.8, 0.8],
+    [0.6, 0.1, 0.3, -1.8, -0.4, 2.2, 1.2],
+    [-0.5, 0.4, -0.2, -1.4, 0.3, 2.6, 0.3],
+]
+
 
 def config(case: str, *, jerk: bool = True) -> Config:
     """The config of a case; ``jerk=False`` drops the jerk and rate limits."""
-    if case == "panda_franka":
-        data = yaml.safe_load((configs_dir() / "panda_franka.yaml").read_text())
+    if case.startswith("panda"):
+        name = "panda_franka" if case == "panda_franka" else "panda_spline"
+        data = yaml.safe_load((configs_dir() / f"{name}.yaml").read_text())
+        if name == "panda_spline":  # the manufacturer's limits, 10 x too fast
+            data["robot"]["limits"] = "franka"
+            data["time_law"].update(v_max=15.0, a_max=600.0)
+            data["simulation"]["duration"] = 2.0
+            if case == "panda spline 2":
+                data["path"]["waypoints"] = SPLINE_2
         if not jerk:  # the profile's velocity, acceleration and torque only
             data["robot"]["limits"] = {
                 "velocity": [2.175] * 4 + [2.61] * 3,
@@ -90,9 +107,10 @@ def timed_run(cfg, scenario) -> tuple[dict, float]:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--grid", type=int, default=1000, help="collocation grid")
+    parser.add_argument("--only", nargs="+", choices=CASES, help="these cases only")
     args = parser.parse_args(argv)
     rows = []
-    for case in ("panda_franka", "xy jerk 50", "xy jerk 500"):
+    for case in args.only or CASES:
         cfg = config(case)
         sc = cfg.build()
         robot, path = sc.robot, sc.path

@@ -371,8 +371,9 @@ class PyJerkFilter:
         there = limits.local(state[0] if state is not None else x + T * v)
         soft = not in_zone
         if state is None or not self._admissible(state, there, limits, soft):
-            # Half a period of jerk kept from the boundary first, so that a
-            # boundary that bends is met one period early, not late.
+            # First with a look one period further (and half a period of
+            # jerk kept under the viable top), so that a boundary that bends
+            # is met one period early, not late.
             buffer = 0.5 * T * min(-j_lo, j_hi)
             j, ok = self._shield(j_nom, j_lo, j_hi, there, limits, buffer, soft)
             if not ok:
@@ -448,10 +449,13 @@ class PyJerkFilter:
         acceleration bounds, ``0 <= xdot <= xdot+`` and ``x <= x_final`` at
         the next sample as far as the jerk lets them. Within them, the next
         state should be viable: ``a + T j`` in the viable interval at the
-        next ``(x, v)`` and ``v`` under the viable top, the set shrunk by
-        ``buffer`` [path units/s^2] in acceleration and ``buffer T`` in
-        velocity. Both move little with ``j`` (by ``T^2 j / 2`` in ``v``),
-        so a few fixed-point passes settle ``j``. Returns ``(j, viable)``;
+        next ``(x, v)`` and ``v`` under the viable top. With ``buffer`` > 0
+        [path units/s^2] the top is lowered by ``buffer T`` and the
+        acceleration must also be one the period's hardest jerk brings back
+        into the viable interval a period later (where the boundary falls,
+        or rises, faster than the jerk follows). Both move little with ``j``
+        (by ``T^2 j / 2`` in ``v``), so a few fixed-point passes settle
+        ``j``. Returns ``(j, viable)``;
         when nothing admissible is viable, ``j`` is the admissible jerk
         nearest to the viable ones. With ``soft`` false only the hard bounds
         count.
@@ -487,7 +491,7 @@ class PyJerkFilter:
         tiny = 1e-9 * (abs(j_lo) + abs(j_hi) + abs(a) * inv_t)
         ok = False
         for _ in range(8):
-            x1, v1, _ = self._advance(j)
+            x1, v1, a1 = self._advance(j)
             if soft:
                 soft_hi = (top - v - T * a) * inv_t2
                 # One period further: from the next state the hardest brake
@@ -500,10 +504,15 @@ class PyJerkFilter:
                 by_floor = (top2 - v - 1.5 * T * a - 0.5 * T * floor) / (T * T)
                 soft_hi = min(soft_hi, by_jerk, by_floor)
                 if lo <= hi:
-                    # The buffer, at most a tenth of the interval (a wide jerk
-                    # bound would otherwise close it).
-                    b = min(buffer, 0.1 * (hi - lo))
-                    lo, hi = lo + b, hi - b
+                    if buffer > 0.0:
+                        # One period further: from the next state the period's
+                        # hardest jerk must bring the acceleration back into
+                        # the viable interval there. A boundary that bends
+                        # faster than the jerk follows is met a period early;
+                        # one that does not costs no acceleration.
+                        lo2, hi2 = limits.viable(x1 + T * v1, v1 + T * a1)
+                        if lo2 <= hi2:
+                            lo, hi = max(lo, lo2 - T * j_hi), min(hi, hi2 - T * j_lo)
                     soft_lo = (lo - a) * inv_t
                     soft_hi = min(soft_hi, (hi - a) * inv_t)
                 else:

@@ -94,9 +94,15 @@ shield(Jerk *f, double j_nom, double j_lo, double j_hi, const Local *there,
             double by_floor = (top2 - v - 1.5 * T * a - 0.5 * T * floor_) / (T * T);
             soft_hi = py_min(py_min(soft_hi, by_jerk), by_floor);
             if (lo <= hi) {
-                double b = py_min(buffer, 0.1 * (hi - lo));
-                lo = lo + b;
-                hi = hi - b;
+                if (buffer > 0.0) { /* one period further (the reference's) */
+                    double lo2, hi2;
+                    if (lim_viable(L, s[0] + T * s[1], s[1] + T * s[2], &lo2, &hi2) < 0)
+                        return -1;
+                    if (lo2 <= hi2) {
+                        lo = py_max(lo, lo2 - T * j_hi);
+                        hi = py_min(hi, hi2 - T * j_lo);
+                    }
+                }
                 soft_lo = (lo - a) * inv_t;
                 soft_hi = py_min(soft_hi, (hi - a) * inv_t);
             }
