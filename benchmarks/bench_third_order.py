@@ -1,12 +1,17 @@
 """Third-order scaling against the offline optimum with the same limits (issue 9).
 
 Run with ``python benchmarks/bench_third_order.py`` (needs the ``bench``
-extra: toppra and casadi). Three cases, each with a reference ten times too
+extra: toppra and casadi). Five cases, each with a reference ten times too
 fast, in closed loop with the simulated plant:
 
 * ``panda_franka``: ``configs/panda_franka.yaml`` (the Panda's Cartesian
   line with the manufacturer's velocity, acceleration, jerk, torque and
   torque-rate limits; its time-law of 10 m/s and 100 m/s^2);
+* ``panda spline`` and ``panda spline 2``: the Panda with the same
+  limits on ``configs/panda_spline.yaml``'s joint spline and on a second
+  one (:data:`SPLINE_2`), on a time-law of 15 1/s and 600 1/s^2; both ride
+  the joint velocity limits, so their plan keeps 0.5 % of them for the
+  tracking error (``filter.margin.velocity``) instead of the default 2 %;
 * ``xy jerk 50`` and ``xy jerk 500``: the paper's XY robot and ellipse
   (``configs/paper_xy.yaml``) with a joint acceleration limit of 2 m/s^2 and
   a jerk limit of 50 or 500 m/s^3, and ``r = 10 t`` held at ``2 pi``.
@@ -61,6 +66,9 @@ def config(case: str, *, jerk: bool = True) -> Config:
             data["simulation"]["duration"] = 2.0
             if case == "panda spline 2":
                 data["path"]["waypoints"] = SPLINE_2
+            # The splines ride the joint velocity limits, of which the
+            # disturbance estimate keeps 2 % free by default: 0.5 % here.
+            data.setdefault("filter", {}).setdefault("margin", {})["velocity"] = 0.005
         if not jerk:  # the profile's velocity, acceleration and torque only
             data["robot"]["limits"] = {
                 "velocity": [2.175] * 4 + [2.61] * 3,

@@ -83,6 +83,32 @@ def test_stop_at_the_end_near_the_minimum_time(case, factor):
     assert best - 2 <= len(rows) <= math.ceil(1.03 * best), (len(rows), best)
 
 
+@pytest.mark.parametrize("case", CASES)
+def test_a_reference_accelerating_past_the_bounds_is_chased_at_them(case):
+    # A trapezoidal reference at 50 x the acceleration bound (the r_ddot of
+    # panda_franka's time-law): the nominal law still exists (its r_ddot is
+    # saturated) and the filter arrives within a period of the run that has
+    # the end as its reference from the start.
+    T = 0.01
+    limits = ConstantJerkLimits(*case[:5], x_final=case[5])
+    a_ref = 50.0 * case[2]
+
+    def reference(t):
+        r = 0.5 * a_ref * t * t
+        if r >= case[5]:
+            return case[5], 0.0, 0.0
+        return r, a_ref * t, a_ref
+
+    rows = drive(limits, T, reference)
+    assert rows[-1, 0] == case[5] and rows[-1, 1] == 0.0 and rows[-1, 2] == 0.0
+    assert_within(limits, T, rows)
+    status = rows[:, 3].astype(int)
+    assert not np.any(status & int(JerkStatus.NOMINAL_FAILED))
+    assert np.any(status & int(JerkStatus.RDOT_SATURATED))
+    end = drive(limits, T, lambda t: (case[5], 0.0, 0.0))
+    assert len(rows) <= len(end) + 1, (len(rows), len(end))
+
+
 def test_a_feasible_reference_is_hooked_and_then_followed_exactly():
     T = 1e-3
     limits = ConstantJerkLimits(1.0, -3.0, 3.0, -50.0, 50.0, x_final=10.0)
