@@ -511,8 +511,16 @@ class PyJerkFilter:
                         # faster than the jerk follows is met a period early;
                         # one that does not costs no acceleration.
                         lo2, hi2 = limits.viable(x1 + T * v1, v1 + T * a1)
+                        b = min(buffer, 0.1 * (hi - lo))
                         if lo2 <= hi2:
-                            lo, hi = max(lo, lo2 - T * j_hi), min(hi, hi2 - T * j_lo)
+                            # Where the boundary moves by more than the buffer
+                            # in a period, the buffer as well.
+                            b_lo = b if lo2 - lo > buffer else 0.0
+                            b_hi = b if hi - hi2 > buffer else 0.0
+                            lo = max(lo + b_lo, lo2 - T * j_hi)
+                            hi = min(hi - b_hi, hi2 - T * j_lo)
+                        else:
+                            lo, hi = lo + b, hi - b
                     soft_lo = (lo - a) * inv_t
                     soft_hi = min(soft_hi, (hi - a) * inv_t)
                 else:

@@ -98,9 +98,16 @@ shield(Jerk *f, double j_nom, double j_lo, double j_hi, const Local *there,
                     double lo2, hi2;
                     if (lim_viable(L, s[0] + T * s[1], s[1] + T * s[2], &lo2, &hi2) < 0)
                         return -1;
-                    if (lo2 <= hi2) {
-                        lo = py_max(lo, lo2 - T * j_hi);
-                        hi = py_min(hi, hi2 - T * j_lo);
+                    double b = py_min(buffer, 0.1 * (hi - lo));
+                    if (lo2 <= hi2) { /* the buffer where the boundary moves more */
+                        double b_lo = lo2 - lo > buffer ? b : 0.0;
+                        double b_hi = hi - hi2 > buffer ? b : 0.0;
+                        lo = py_max(lo + b_lo, lo2 - T * j_hi);
+                        hi = py_min(hi - b_hi, hi2 - T * j_lo);
+                    }
+                    else {
+                        lo = lo + b;
+                        hi = hi - b;
                     }
                 }
                 soft_lo = (lo - a) * inv_t;
