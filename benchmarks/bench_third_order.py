@@ -115,10 +115,10 @@ def timed_run(cfg, scenario) -> tuple[dict, float]:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--grid", type=int, default=1000, help="collocation grid")
-    parser.add_argument("--only", nargs="+", choices=CASES, help="these cases only")
+    parser.add_argument("--cases", nargs="+", choices=CASES, help="these cases only")
     args = parser.parse_args(argv)
     rows = []
-    for case in args.only or CASES:
+    for case in args.cases or CASES:
         cfg = config(case)
         sc = cfg.build()
         robot, path = sc.robot, sc.path
