@@ -1,12 +1,17 @@
 """Third-order scaling against the offline optimum with the same limits (issue 9).
 
 Run with ``python benchmarks/bench_third_order.py`` (needs the ``bench``
-extra: toppra and casadi). Three cases, each with a reference ten times too
+extra: toppra and casadi). Five cases, each with a reference ten times too
 fast, in closed loop with the simulated plant:
 
 * ``panda_franka``: ``configs/panda_franka.yaml`` (the Panda's Cartesian
   line with the manufacturer's velocity, acceleration, jerk, torque and
   torque-rate limits; its time-law of 10 m/s and 100 m/s^2);
+* ``panda spline`` and ``panda spline 2``: the Panda with the same
+  limits on ``configs/panda_spline.yaml``'s joint spline and on a second
+  one (:data:`SPLINE_2`), on a time-law of 15 1/s and 600 1/s^2; both ride
+  the joint velocity limits, so their plan keeps 0.5 % of them for the
+  tracking error (``filter.margin.velocity``) instead of the default 2 %;
 * ``xy jerk 50`` and ``xy jerk 500``: the paper's XY robot and ellipse
   (``configs/paper_xy.yaml``) with a joint acceleration limit of 2 m/s^2 and
   a jerk limit of 50 or 500 m/s^3, and ``r = 10 t`` held at ``2 pi``.
@@ -46,11 +51,31 @@ from trajscale.config import Config
 from trajscale.online import OnlineScaler
 from trajscale.scaling import compute_metrics, run_config
 
+#: The cases, in the table's order.
+CASES = ("panda_franka", "panda spline", "panda spline 2", "xy jerk 50", "xy jerk 500")
+
+#: The second Panda spline's waypoints [rad] (the first is panda_spline.yaml's).
+SPLINE_2 = [
+    [0.0, -0.4, 0.0, -2.2, 0.0, 1.8, 0.8],
+    [0.6, 0.1, 0.3, -1.8, -0.4, 2.2, 1.2],
+    [-0.5, 0.4, -0.2, -1.4, 0.3, 2.6, 0.3],
+]
+
 
 def config(case: str, *, jerk: bool = True) -> Config:
     """The config of a case; ``jerk=False`` drops the jerk and rate limits."""
-    if case == "panda_franka":
-        data = yaml.safe_load((configs_dir() / "panda_franka.yaml").read_text())
+    if case.startswith("panda"):
+        name = "panda_franka" if case == "panda_franka" else "panda_spline"
+        data = yaml.safe_load((configs_dir() / f"{name}.yaml").read_text())
+        if name == "panda_spline":  # the manufacturer's limits, 10 x too fast
+            data["robot"]["limits"] = "franka"
+            data["time_law"].update(v_max=15.0, a_max=600.0)
+            data["simulation"]["duration"] = 2.0
+            if case == "panda spline 2":
+                data["path"]["waypoints"] = SPLINE_2
+            # The splines ride the joint velocity limits, of which the
+            # disturbance estimate keeps 2 % free by default: 0.5 % here.
+            data.setdefault("filter", {}).setdefault("margin", {})["velocity"] = 0.005
         if not jerk:  # the profile's velocity, acceleration and torque only
             data["robot"]["limits"] = {
                 "velocity": [2.175] * 4 + [2.61] * 3,
@@ -142,12 +167,13 @@ def main(argv=None) -> int:
         "--only", choices=["speed"], help="speed: the build and period ratios only"
     )
     parser.add_argument("--repeats", type=int, default=5, help="for --only speed")
+    parser.add_argument("--cases", nargs="+", choices=CASES, help="these cases only")
     args = parser.parse_args(argv)
     if args.only == "speed":
         speed(args.repeats)
         return 0
     rows = []
-    for case in ("panda_franka", "xy jerk 50", "xy jerk 500"):
+    for case in args.cases or CASES:
         cfg = config(case)
         sc = cfg.build()
         robot, path = sc.robot, sc.path
