@@ -147,6 +147,7 @@ class BoundsEstimator(_Base):
         self.b2 = np.zeros(n)
         self.b2_ff = np.zeros(n)
         self.v_path = np.zeros(n)
+        self._at_rest = True  # of the terms: command()'s start from rest
         self.torque_joint = -1
         self.velocity_joint = -1
         self._actuator = self._tau_max  # command()'s saturation (saturate_at)
@@ -273,6 +274,7 @@ class BoundsEstimator(_Base):
         g, dg, ddg = self.path.evaluate(x)
         self.q_path, self.dq_path, self.ddq_path = g, dg, ddg
         self.v_path = v_path = dg * x_dot
+        self._at_rest = not x_dot > 0.0  # command()'s start from rest
         model, data = self._model, self._data
         h = pin.crba(model, data, g)
         b1 = h @ dg
@@ -305,10 +307,20 @@ class BoundsEstimator(_Base):
             beyond that limit, the feedback ``b2 - b2_ff`` and ``tau_cmd``
             less it.
 
+        With Coulomb friction, a period that starts from rest (the terms'
+        ``x_dot`` not positive) with ``x_ddot > 0`` adds the friction of the
+        path's direction ``f_i sign(Gamma'_i)`` (:meth:`bounds_b2`'s, which
+        the bounds and the third order's plan already count from rest): the
+        feed-forward steps by it as the motion starts, not a period later
+        inside the plan's torque-rate budget (:meth:`start_friction`).
+
         Raises:
             FloatingPointError: A torque is not finite.
         """
         tau_cmd = self.b1 * x_ddot + self.b2
+        start = self.start_friction(x_ddot)
+        if start is not None:
+            tau_cmd = tau_cmd + start
         torques = tau_cmd.tolist()  # Python floats: cheaper than NumPy here
         if not all(map(math.isfinite, torques)):
             raise FloatingPointError("non-finite torque")
@@ -319,6 +331,18 @@ class BoundsEstimator(_Base):
         )
         correction = self.b2 - self.b2_ff
         return tau_cmd, tau, saturated, correction, tau_cmd - correction
+
+    def start_friction(self, x_ddot: float) -> np.ndarray | None:
+        """The friction :meth:`command` adds as the motion starts [N or N m].
+
+        ``f_i sign(Gamma'_i)`` when the robot has Coulomb friction, the
+        period's terms are at rest (their ``x_dot`` not positive) and
+        ``x_ddot`` [path units/s^2] is positive; else ``None``. Part of the
+        period's feed-forward (:attr:`trajscale.Command.tau_ff`).
+        """
+        if self._coulomb and self._at_rest and x_ddot > 0.0:
+            return coulomb(self._friction, self.dq_path)
+        return None
 
     def feedback(self, h: np.ndarray, e: np.ndarray, e_dot: np.ndarray) -> np.ndarray:
         """The feedback torque [N or N m]: ``Kp e + Kv edot``, or weighted.

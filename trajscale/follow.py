@@ -122,6 +122,10 @@ class FollowPeriod:
             leg.finished = True  # latched: until a resume or a new leg
             flags |= _F.FINISHED
         dg = kbe.dq_path
+        b2_ff = kbe.b2_ff if comp is None else kbe.b2_ff + comp
+        start = kbe.start_friction(u)  # in tau_cmd: the feed-forward's
+        if start is not None:
+            b2_ff = b2_ff + start
         return Command(
             q_d=kbe.q_path,
             q_dot_d=kbe.v_path,
@@ -137,7 +141,7 @@ class FollowPeriod:
             dq_path=dg,
             ddq_path=kbe.ddq_path,
             b1=kbe.b1,
-            b2_ff=kbe.b2_ff if comp is None else kbe.b2_ff + comp,
+            b2_ff=b2_ff,
             x_dddot=leg.jerk,
         )
 

@@ -243,7 +243,7 @@ coulomb_signs(double *v, Py_ssize_t n)
 }
 
 /* out += friction * sign(v) (dynamics.coulomb); v is not changed. */
-static void
+void
 add_coulomb(double *out, const double *friction, const double *v, Py_ssize_t n)
 {
     double tiny = 0.0;
@@ -353,6 +353,7 @@ terms(Estimator *e, double x, double xd, PyObject *q_obj, PyObject *qd_obj)
     Py_XSETREF(e->b2_ff, b2ff);
     b1 = b2 = b2ff = NULL;
     e->have_terms = 1;
+    e->at_rest = !(xd > 0.0);
     rc = 0;
 done:
     Py_XDECREF(xo);
@@ -583,7 +584,8 @@ estimator_run(Estimator *e, double x, double xd, PyObject *q, PyObject *q_dot)
     return res;
 }
 
-/* The period's torque: tau_cmd = b1 u + b2, tau it saturated at the
+/* The period's torque: tau_cmd = b1 u + b2 (plus, with Coulomb friction,
+ * from rest with u > 0, the friction of the path's direction), tau it saturated at the
  * actuator's limit, whether any joint was beyond it, the feedback b2 - b2_ff
  * (into correction) and tau_cmd less it (into model). A non-finite torque
  * is a FloatingPointError, as FollowPeriod._py_follow's. */
@@ -605,6 +607,10 @@ estimator_torque(Estimator *e, double u, PyObject **tau_cmd, PyObject **tau,
     int sat = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
         t[i] = e->c_b1[i] * u + e->c_b2[i];
+    }
+    if (e->coulomb && e->at_rest && u > 0.0) /* the start from rest */
+        add_coulomb(t, e->friction, e->c_work + n, n);
+    for (Py_ssize_t i = 0; i < n; i++) {
         if (!isfinite(t[i])) {
             PyErr_SetString(PyExc_FloatingPointError, "non-finite torque");
             goto fail;
@@ -681,6 +687,8 @@ static PyMemberDef estimator_members[] = {
      "Index of the joint that sets U+ (-1 if none)."},
     {"velocity_joint", T_INT, offsetof(Estimator, velocity_joint), 0,
      "Index of the joint that sets xdot+ (-1 if none or the guard)."},
+    {"_at_rest", T_INT, offsetof(Estimator, at_rest), 0,
+     "The terms' x_dot not > 0 (start_friction)."},
     {NULL},
 };
 

@@ -597,9 +597,13 @@ follow_run(Follow *f, PyObject *const *args, Py_ssize_t nargs)
     if (x_o == NULL || xd_o == NULL || fl_o == NULL || jerk == NULL)
         goto done;
     PyObject *ff = e->b2_ff;
-    if (has_comp) {
+    /* start_friction(u): in tau_cmd (estimator_torque), so in the b2_ff */
+    int start = e->coulomb && e->at_rest && u > 0.0;
+    if (has_comp || start) {
         for (Py_ssize_t i = 0; i < n; i++)
-            b2x[i] = e->c_b2ff[i] + comp[i];
+            b2x[i] = has_comp ? e->c_b2ff[i] + comp[i] : e->c_b2ff[i];
+        if (start)
+            add_coulomb(b2x, e->friction, e->c_work + n, n);
         if ((b2ff = vec_new(b2x, n)) == NULL)
             goto done;
         ff = b2ff;

@@ -74,6 +74,7 @@ typedef struct {
     /* The numbers of the terms, kept for _command_c. */
     double *c_b1, *c_b2, *c_b2ff, *c_b2bound, *c_work;
     int have_terms;
+    int at_rest; /* the terms' x_dot not > 0: the torque's start from rest */
     double *block;
 } Estimator;
 
@@ -83,6 +84,8 @@ PyObject *estimator_run(Estimator *e, double x, double xd, PyObject *q,
 /* _terms_c(x, x_dot, q, q_dot): 0, or -1 with an error set. */
 int estimator_terms_run(Estimator *e, double x, double xd, PyObject *q,
                         PyObject *q_dot);
+/* out += friction * sign(v), dynamics.coulomb (estimator.c). */
+void add_coulomb(double *out, const double *friction, const double *v, Py_ssize_t n);
 /* _command_c(u): the torque arrays, or -1 with an error set. */
 int estimator_torque(Estimator *e, double u, PyObject **tau_cmd, PyObject **tau,
                      int *saturated, double *correction, double *model);
