@@ -227,3 +227,37 @@ def test_shared_torque_equals_eq8(panda, xy):
             np.testing.assert_allclose(
                 path_torque(kbe.b1, kbe.b2, xdd), direct, rtol=1e-10, atol=1e-9
             )
+
+
+@pytest.mark.parametrize("python", [False, True], ids=["kernel", "python"])
+def test_the_start_from_rest_adds_the_path_directions_friction(python):
+    """Unit. With Coulomb friction, the period that starts from rest
+    (``x_dot = 0``, ``x_ddot > 0``) commands ``b1 xddot + b2`` plus
+    ``f_i sign(Gamma'_i)``, the friction the bounds count at rest (a joint
+    the path does not move: none); a period at rest that does not start, or
+    one already moving, adds nothing."""
+    robot = load_robot("panda")
+    robot.friction = np.linspace(0.2, 1.5, robot.n)
+    a = np.array([0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.8])
+    b = np.array([0.4, -0.6, 0.0, -1.7, -0.3, 1.9, 0.2])
+    path = Spline([a, 0.5 * (a + b), b])
+    kbe = BoundsEstimator(robot, path, 300.0, 30.0)
+    if python:
+        kbe._use_py()
+    rng = np.random.default_rng(5)
+    q = path.evaluate(0.0)[0] + rng.normal(0.0, 0.01, robot.n)
+    qd = rng.normal(0.0, 0.1, robot.n)
+    dg = path.evaluate(0.0)[1]
+    sign = np.sign(dg) * (np.abs(dg) > 1e-9)
+    assert sign[2] == 0.0 and np.count_nonzero(sign) == robot.n - 1
+    for xd, u, adds in ((0.0, 2.0, True), (0.0, 0.0, False), (0.3, 2.0, False)):
+        kbe.update(0.0, xd, q, qd)
+        tau_cmd, _, _, correction, model = kbe.command(u)
+        want = kbe.b1 * u + kbe.b2 + (robot.friction * sign if adds else 0.0)
+        np.testing.assert_allclose(tau_cmd, want, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(correction, kbe.b2 - kbe.b2_ff, atol=1e-12)
+        np.testing.assert_allclose(model, tau_cmd - correction, atol=1e-12)
+        start = kbe.start_friction(u)
+        assert (start is not None) == adds
+        if adds:
+            np.testing.assert_array_equal(start, robot.friction * sign)

@@ -344,24 +344,33 @@ def test_more_joints_than_the_kernels_stack_buffers():
         close(fast.command(0.3)[0], ref.command(0.3)[0])
 
 
-def _replay(name: str, periods: int, faults: bool, mismatch=None, margin=None):
+def _replay(
+    name: str, periods: int, faults: bool, mismatch=None, margin=None, dynamics=None
+):
     """A closed-loop run's readings (with faults injected), and its scaler.
 
     ``mismatch``: a :class:`~trajscale.plant.PlantMismatch` the plant has
-    and the scaler does not know; ``margin``: the scaler's.
+    and the scaler does not know; ``margin``: the scaler's; ``dynamics``:
+    the config's ``robot.dynamics`` (known to the scaler and the plant).
     """
-    from trajscale import OnlineScaler, Plant, load_config
-    from trajscale._resources import configs_dir
+    import yaml
 
-    cfg = load_config(configs_dir() / name)
+    from trajscale import OnlineScaler, Plant
+    from trajscale._resources import configs_dir
+    from trajscale.config import Config
+
+    data = yaml.safe_load((configs_dir() / name).read_text())
+    if dynamics is not None:
+        data["robot"]["dynamics"] = dynamics
+    cfg = Config.from_dict(data)
     sc = cfg.build()
     true = sc.robot if mismatch is None else mismatch.apply(sc.robot)
 
-    def make():
+    def make(**kw):
         return OnlineScaler(
             sc.robot, sc.path, sc.time_law, **sc.gains, period=cfg.controller.period,
             guard=cfg.filter.guard_option, third_order=dict(cfg.filter.third_order),
-            margin=margin,
+            margin=margin, **kw,
         )  # fmt: skip
 
     scaler = make()
@@ -394,22 +403,24 @@ _FRICTION = {"friction": 0.5}
 
 @compiled
 @pytest.mark.parametrize(
-    ("name", "faults", "mismatch", "margin"),
+    ("name", "faults", "mismatch", "margin", "dynamics"),
     [
-        ("panda_spline.yaml", True, None, None),  # the estimates on (the default)
-        ("panda_spline.yaml", True, None, {"disturbance": 0.0}),  # off
-        ("paper_xy.yaml", False, None, None),
-        ("ur5_line.yaml", True, None, None),
-        ("panda_franka.yaml", True, None, None),  # the third order, the stage
-        ("panda_franka.yaml", False, None, {"disturbance": 0.0}),  # the stage alone
+        ("panda_spline.yaml", True, None, None, None),  # the estimates on (default)
+        ("panda_spline.yaml", True, None, {"disturbance": 0.0}, None),  # off
+        ("paper_xy.yaml", False, None, None, None),
+        ("ur5_line.yaml", True, None, None, None),
+        ("panda_franka.yaml", True, None, None, None),  # the third order, the stage
+        ("panda_franka.yaml", False, None, {"disturbance": 0.0}, None),  # the stage
         # The arm lags without the estimate: the lead governor caps.
-        ("panda_franka.yaml", False, _ARMATURE, {"disturbance": 0.0}),
-        ("panda_line.yaml", False, _PAYLOAD, None),
-        ("panda_line.yaml", False, _FRICTION, None),  # Coulomb, known to both
+        ("panda_franka.yaml", False, _ARMATURE, {"disturbance": 0.0}, None),
+        ("panda_line.yaml", False, _PAYLOAD, None, None),
+        ("panda_line.yaml", False, _FRICTION, None, None),  # Coulomb, plant only
+        # Coulomb friction the model knows: the start from rest adds it.
+        ("panda_franka.yaml", False, None, None, {**_ARMATURE, **_FRICTION}),
     ],
 )
 def test_the_compiled_common_period_is_the_python_one_bit_for_bit(
-    name, faults, mismatch, margin
+    name, faults, mismatch, margin, dynamics
 ):
     """The same readings through OnlineScaler with its compiled common period
     and without it (``_fast = None``: the Python period with the same
@@ -418,7 +429,7 @@ def test_the_compiled_common_period_is_the_python_one_bit_for_bit(
     default in the computed-torque form, and with a torque-rate limit) and
     without; with a plant the scaler does not know, the third order's lead
     governor caps the filter (and the period's velocity bound) and FINISHED
-    latches."""
+    latches; with Coulomb friction the model knows, the start from rest."""
     from trajscale.jerkfilter import JerkStatus
     from trajscale.plant import Payload, PlantMismatch
 
@@ -426,13 +437,16 @@ def test_the_compiled_common_period_is_the_python_one_bit_for_bit(
         mismatch = PlantMismatch(payload=Payload(**mismatch["payload"]))
     elif mismatch is not None:
         mismatch = PlantMismatch(**mismatch)
-    make, readings = _replay(name, 1500, faults, mismatch, margin)
-    fast, slow = make(), make()
+    make, readings = _replay(name, 1500, faults, mismatch, margin, dynamics)
+    # The start from rest compiled too: one clean reading before the kernel.
+    kw = {} if dynamics is None else {"fault_limit": 1}
+    fast, slow = make(**kw), make(**kw)
     assert fast._fast is not None
     slow._fast = None
-    capped = 0
+    capped = starts = 0
     for i, (q, v) in enumerate(readings):
         a, b = fast.update(q, v), slow.update(q, v)
+        starts += a.x_dot == 0.0 and a.x_ddot > 0.0  # the start from rest
         if fast.jerk_limits is not None:
             below = a.bounds.vel_max < fast.jerk_limits.local(a.x).velocity_bound
             assert below == bool(a.filter_status & int(JerkStatus.LEAD_CAPPED))
@@ -455,6 +469,8 @@ def test_the_compiled_common_period_is_the_python_one_bit_for_bit(
         # The governor capped the filter: the period's velocity bound fell
         # below the path's own (the same in both).
         assert capped, "the lead governor never capped the filter"
+    if dynamics is not None:  # the period that adds the friction ran
+        assert starts, "no period started from rest"
     if mismatch is not None and name == "panda_line.yaml" and mismatch.payload:
         assert fast._main.finished and slow._main.finished
 
