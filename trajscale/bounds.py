@@ -33,7 +33,12 @@ torque ``f_i sign(.)`` opposing the motion, with two directions:
 * the torque command's ``b2`` (:attr:`BoundsEstimator.b2`) takes the
   friction of the desired joint velocity, ``f_i sign(Gamma'_i xdot)``: zero
   at rest (a joint at rest needs no torque against friction, whose static
-  part then holds it), ``f_i sign(Gamma'_i)`` once the path moves;
+  part then holds it), ``f_i sign(Gamma'_i)`` once the path moves; the
+  period that starts from rest (``xdot = 0``, ``xddot > 0``) adds it to the
+  command already (:meth:`BoundsEstimator.start_friction`), so the torque
+  steps by the friction as the motion starts, as the bounds and the third
+  order's plan (which count it from rest) assume, not a period later on top
+  of the plan's torque rate;
 * the bounds take ``f_i sign(Gamma'_i)`` always, as if every joint moves
   along the path (``xdot >= 0``): at rest that reserves the torque the
   friction will take as soon as the filter starts, so the ``xddot`` chosen

@@ -103,7 +103,10 @@ class ComputedTorque:
     The feed-forward includes the viscous friction ``F qdot_d`` and the
     Coulomb friction of the desired velocity, ``friction_i sign(qdot_d_i)``
     (:func:`trajscale.dynamics.coulomb`: zero at rest), as
-    :class:`~trajscale.bounds.BoundsEstimator`'s torque; the armature is in
+    :class:`~trajscale.bounds.BoundsEstimator`'s ``b2`` (the online torque
+    adds the path direction's friction already in the period that starts
+    from rest, :meth:`~trajscale.bounds.BoundsEstimator.start_friction`;
+    this law has no path to take a direction from); the armature is in
     Pinocchio's RNEA and CRBA.
 
     Args:
