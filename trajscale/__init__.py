@@ -157,6 +157,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs
     from .config import Config, load_config
     from .control import ComputedTorque, bandwidth_gains
     from .dynamics import dynamics_profiles
+    from .gains import DefaultGains, default_gains
     from .jerkfilter import ConstantJerkLimits, JerkFilter, JerkStatus
     from .mujoco_plant import MujocoPlant
     from .online import Margin, OnlineScaler
