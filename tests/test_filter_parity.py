@@ -5,8 +5,11 @@
 law it transcribes. Both are driven here with the same random inputs, inside
 the paper's domain and outside it (infinite, one-signed, empty and subnormal
 bounds, extreme periods), over single steps and runs: commands and states
-agree to 1e-12 relative (in fact bit-for-bit: the kernel is built without
-floating-point contraction), statuses and errors exactly. The batch
+are exactly equal (``==``: the same doubles, the kernel being built without
+floating-point contraction, except that a zero may differ in its sign: the
+kernel returns ``0.0`` where the reference's arithmetic gives ``-0.0``, for
+instance ``u`` and ``x_dot`` from ``x_dot = -0.0``), statuses and errors
+exactly. The batch
 ``filter_reference`` is checked against ``py_filter_reference`` the same way,
 and a subprocess checks the pure-Python fallback
 (``TRAJSCALE_PURE_PYTHON=1``).
@@ -40,10 +43,13 @@ PURE = os.environ.get(PURE_PYTHON_ENV, "") not in ("", "0")
 
 
 def same(a: float, b: float) -> bool:
-    """Equal to 1e-12 relative (or both NaN)."""
-    if a == b or (a != a and b != b):
-        return True
-    return math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0)
+    """Exactly equal (``0.0 == -0.0``), or both NaN."""
+    return a == b or (a != a and b != b)
+
+
+def assert_same_bits(a, b) -> None:
+    """Arrays exactly equal element by element (NaN where the other is NaN)."""
+    np.testing.assert_array_equal(a, b, strict=True)
 
 
 def test_the_kernel_is_built_unless_disabled():
@@ -247,7 +253,7 @@ def test_batch_agrees_with_the_reference(case):
         return
     p = py_filter_reference(*case)
     for a, b in ((c.x, p.x), (c.x_dot, p.x_dot), (c.x_ddot, p.x_ddot)):
-        np.testing.assert_allclose(a, b, rtol=1e-12, atol=0.0)
+        assert_same_bits(a, b)
     np.testing.assert_array_equal(c.status, p.status)
     assert c.status.dtype == np.int64
 

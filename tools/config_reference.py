@@ -111,6 +111,8 @@ def _section(
     lines.append("")
     for name, prop in props.items():
         below = f"{key}.{name}" if key else name
+        if prop.get("type") == "array":
+            below += "[]"  # a list of sections: each item's keys
         refs = _refs(prop)
         tagged = len(refs) > 1
         for ref in dict.fromkeys(refs):
@@ -144,7 +146,7 @@ def config_reference() -> str:
 
 
 def on_files(files, config):
-    """mkdocs event: add the generated page to the site's files."""
+    """The mkdocs event `on_files`: add the generated page to the site's files."""
     from mkdocs.structure.files import File
 
     files.append(File.generated(config, PAGE, content=config_reference()))
