@@ -86,6 +86,9 @@ def test_compiled_and_python_periods_agree(monkeypatch, name, integrator):
             p.q, p.q_dot = q.copy(), v.copy()
             p.advance(tau, 1e-3)
         assert close(fast.q, slow.q) and close(fast.q_dot, slow.q_dot), k
+        if integrator == "rk4":  # the RK4 bit for bit, as the docs say
+            np.testing.assert_array_equal(fast.q, slow.q, strict=True)
+            np.testing.assert_array_equal(fast.q_dot, slow.q_dot, strict=True)
         saturated += int(np.any(np.abs(slow.q_dot) == robot.velocity_limit))
         assert fast.rk4_periods == slow.rk4_periods
         if integrator == "adaptive":
