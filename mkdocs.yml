@@ -1,12 +1,11 @@
 site_name: trajscale
 site_description: Online trajectory scaling for robot manipulators
-repo_url: https://github.com/trajscale/trajscale
-edit_uri: ""
 docs_dir: docs
 strict: true
 
 theme:
   name: material
+  font: false  # the system's fonts: no request to Google Fonts
   features:
     - navigation.sections
     - content.code.copy
