@@ -43,6 +43,8 @@ def _type(prop: dict[str, Any]) -> str:
     """A short type of a schema property: number, list, one of a set, ..."""
     if "$ref" in prop:
         return "section"
+    if len(_refs(prop)) > 1 and "discriminator" in prop:
+        return "section, by its `type`"
     if "const" in prop:
         return f"`{prop['const']}`"
     if "enum" in prop:
@@ -91,22 +93,51 @@ def _refs(prop: dict[str, Any]) -> list[str]:
     return out
 
 
+def _raw_doc(schema: dict[str, Any]) -> str:
+    """A section's model docstring, without its Attributes, not yet Markdown."""
+    doc = schema.get("description") or ""
+    return re.split(r"^(?:Attributes|Args):$", doc, flags=re.M)[0].strip()
+
+
+def _doc(schema: dict[str, Any]) -> str:
+    """A section's text, as Markdown."""
+    return _text(_raw_doc(schema))
+
+
 def _section(
-    lines: list[str], key: str, schema: dict[str, Any], defs: dict, depth: int
+    lines: list[str],
+    key: str,
+    schema: dict[str, Any],
+    defs: dict,
+    depth: int,
+    seen: dict[str, str],
 ) -> None:
-    """Append the table of one section, then the sections below it."""
+    """Append the table of one section, then the sections below it.
+
+    A section met again (the limits of ``robot`` and of each ``robots``
+    entry) is named, not repeated: ``seen`` maps each model to its first key.
+    """
     title = "#" * min(depth, 4)
     lines += [f"{title} `{key}`" if key else f"{title} The file", ""]
-    doc = _text(schema.get("description"))
+    name = schema.get("title", "")
+    if name in seen:
+        lines += [f"The keys of `{seen[name]}`, above.", ""]
+        return
+    seen[name] = key
+    doc = _doc(schema) if key else ""
     if doc:
-        lines += [doc.strip(), ""]
+        lines += [doc, ""]
     required = set(schema.get("required", ()))
     props = schema.get("properties", {})
     lines += ["| key | type | default | description |", "|---|---|---|---|"]
     for name, prop in props.items():
+        doc = prop.get("description")
+        refs = _refs(prop)
+        if not doc and len(refs) == 1:  # a section: its model's first line
+            doc = _raw_doc(defs[refs[0]]).split("\n\n")[0]
         lines.append(
             f"| `{name}` | {_type(prop)} | {_default(prop, name in required)} "
-            f"| {_one_line(prop.get('description'))} |"
+            f"| {_one_line(doc)} |"
         )
     lines.append("")
     for name, prop in props.items():
@@ -119,7 +150,7 @@ def _section(
             sub = defs[ref]
             tag = sub.get("properties", {}).get("type", {}).get("const")
             label = f"{below} (type: {tag})" if tagged and tag else below
-            _section(lines, label, sub, defs, depth + 1)
+            _section(lines, label, sub, defs, depth + 1, seen)
 
 
 def config_reference() -> str:
@@ -141,7 +172,7 @@ def config_reference() -> str:
         "[Configs](configs.md) for a guide.",
         "",
     ]
-    _section(lines, "", schema, defs, 2)
+    _section(lines, "", schema, defs, 2, {})
     return "\n".join(lines) + "\n"
 
 
