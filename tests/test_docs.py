@@ -224,3 +224,22 @@ def test_command_runs(command, workdir):
         status = exc.code
     assert status == 0, (command, stdout.getvalue()[-2000:])
     assert stdout.getvalue().strip() or argv[0] == "schema"
+
+
+def test_the_config_reference_has_every_key_of_the_models():
+    """The page the mkdocs hook generates lists every key of every section."""
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        from config_reference import config_reference
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    from trajscale.config import json_schema
+
+    page = config_reference()
+    schema = json_schema()
+    models = [schema, *schema["$defs"].values()]
+    keys = {key for model in models for key in model.get("properties", {})}
+    assert {"kp", "bandwidth", "period", "guard", "noise", "jerk"} <= keys
+    for key in keys:
+        assert f"| `{key}` |" in page, key
+    assert "Attributes:" not in page
