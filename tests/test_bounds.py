@@ -37,6 +37,7 @@ def paper_path():
     return Ellipse([0.4, 0.0], [-0.4, 0.0], [0.0, 0.8])
 
 
+@pytest.mark.slow
 def test_xy_matches_the_hand_written_model(xy):
     rng = np.random.default_rng(0)
     path = paper_path()

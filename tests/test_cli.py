@@ -76,6 +76,7 @@ def test_no_filter_follows_r(short_paper, tmp_path):
     assert json.loads(js.read_text())["tracking_lost_at"] == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args, match",
     [
@@ -94,6 +95,7 @@ def test_errors_are_one_line_with_status_2(args, match):
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_config_error_exits_2_naming_the_key(tmp_path):
     data = yaml.safe_load(PAPER.read_text())
     data["controller"]["kp"] = "strong"
@@ -124,6 +126,7 @@ def test_a_bundled_config_runs_by_name_from_anywhere(tmp_path, monkeypatch, caps
     assert first["e_max"] == second["e_max"] and first["t_end"] == second["t_end"]
 
 
+@pytest.mark.slow
 def test_an_unknown_name_says_where_to_look():
     proc = subprocess.run(
         [sys.executable, "-m", "trajscale", "run", "paper_yx"],
@@ -192,6 +195,7 @@ def test_progress_bar_on_a_terminal_only(short_paper, monkeypatch):
     assert terminal.text.endswith("\r\x1b[K")  # the line is cleared at the end
 
 
+@pytest.mark.slow
 def test_no_progress_when_stderr_is_not_a_terminal(tmp_path):
     data = yaml.safe_load(PAPER.read_text())
     data["simulation"]["duration"] = 3.0  # more than a second of wall time

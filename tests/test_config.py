@@ -316,6 +316,7 @@ def test_plant_that_does_not_fit_the_robot_is_a_build_error(
     assert info.value.key == key and info.value.line
 
 
+@pytest.mark.slow
 def test_the_json_schema_validates_the_catalogue_and_refuses_what_we_refuse(
     tmp_path,
 ):

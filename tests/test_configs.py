@@ -42,6 +42,7 @@ def test_the_catalogue_has_what_issue_4_asks_for():
     assert any(load(c).path is None for c in CONFIGS), "a multi-robot config"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", CONFIGS)
 def test_config_runs_within_its_bounds_and_follows_its_path(name, tmp_path):
     cfg = load(name)

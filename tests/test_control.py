@@ -94,6 +94,7 @@ def test_bandwidth_gives_every_joint_the_same_closed_loop():
     assert spread > 0.1 > 25 * np.ptp(weighted, axis=1).max()
 
 
+@pytest.mark.slow
 def test_the_check_says_the_loop_is_unstable_where_the_simulation_diverges(tmp_path):
     """The paper's form on the Panda spline: with kv above the check's
     threshold the arm held at the worst posture diverges, below it does not;
@@ -124,6 +125,7 @@ def test_the_check_says_the_loop_is_unstable_where_the_simulation_diverges(tmp_p
     assert "panda_joint1, panda_joint3" in err.message and "times lower" in err.hint
 
 
+@pytest.mark.slow
 def test_too_weak_gains_are_refused_as_the_arm_loses_its_path():
     """The issue's case (kp around 0.002): refused; simulated, the path is lost.
 
@@ -149,6 +151,7 @@ def test_too_weak_gains_are_refused_as_the_arm_loses_its_path():
     )
 
 
+@pytest.mark.slow
 def test_a_weak_bandwidth_is_refused_with_the_one_that_would_do():
     with pytest.raises(ConfigError, match="too weak") as info:
         _config("panda_line", bandwidth=2.0).build()
@@ -166,6 +169,7 @@ HAND_TUNED = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("name", sorted(HAND_TUNED))
 def test_the_default_bandwidth_is_within_twice_the_hand_tuned_path_error(name):
@@ -180,6 +184,7 @@ def test_the_default_bandwidth_is_within_twice_the_hand_tuned_path_error(name):
     assert band.metrics["e_max"] <= 2.0 * hand.metrics["e_max"]
 
 
+@pytest.mark.slow
 def test_gains_in_a_config_resolve_per_robot():
     # No gains at all: the default gains of the robot along the path, weighted.
     sc = _config("double_pendulum").build()

@@ -108,6 +108,7 @@ def _loop_radius(h_model, h_true, damping, kp, kv) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(loop))))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", REGISTRY)
 def test_default_gains_hold_a_too_fast_spline_on_every_arm(name):
     robot = load_robot(name)
@@ -136,6 +137,7 @@ def test_default_gains_hold_a_too_fast_spline_on_every_arm(name):
     assert m["e_max"] < limit, f"{name}: path error {m['e_max']:.3g} rad"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", REGISTRY)
 def test_default_gains_stay_stable_with_ten_times_the_inertia(name):
     robot = load_robot(name)
@@ -178,6 +180,7 @@ def test_the_ur10_holds_its_path_with_ten_times_the_inertia_unmodelled():
     assert np.max(np.abs(res.q_dot[-1])) < 1e-3  # at rest: the loop settled
 
 
+@pytest.mark.slow
 def test_ur5_line_copied_to_the_ur10_runs_with_the_defaults():
     # The issue: ur5_line.yaml with urdf: ur10 was refused at bandwidth 50.
     data = yaml.safe_load((configs_dir() / "ur5_line.yaml").read_text())
@@ -205,6 +208,7 @@ def test_a_users_weak_gains_are_still_refused_with_the_hint():
     assert "times higher" in problem.hint
 
 
+@pytest.mark.slow
 def test_the_noise_caps_the_bandwidth_and_not_below_the_check():
     """With a torque-rate limit (the Franka profile) the declared noise caps
     the bandwidths; without one it does not (the state estimate filters the
@@ -233,6 +237,7 @@ def test_the_noise_caps_the_bandwidth_and_not_below_the_check():
     assert np.max(spread * (kp * noise.q + kv * noise.q_dot)) <= NOISE_SHARE + 1e-6
 
 
+@pytest.mark.slow
 def test_a_long_period_scales_the_bandwidths_until_stable_or_says_so():
     robot = load_robot("xarm7")
     path = _spline(robot)

@@ -315,6 +315,7 @@ def test_no_friction_keeps_the_exact_step_and_friction_leaves_it():
 # Closed loop (integration)
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize(("name", "duration"), [("panda_line", 1.0), ("ur5_line", 0.8)])
 def test_an_arm_with_armature_and_friction_told_tracks_as_the_nominal(name, duration):
@@ -330,6 +331,7 @@ def test_an_arm_with_armature_and_friction_told_tracks_as_the_nominal(name, dura
     assert untold > 10.0 * told.metrics["e_max"]
 
 
+@pytest.mark.slow
 def test_each_member_of_several_robots_takes_its_dynamics():
     from trajscale.scenario import build_scenario
 

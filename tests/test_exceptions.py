@@ -5,6 +5,7 @@ from __future__ import annotations
 import pickle
 import unicodedata
 
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -29,6 +30,7 @@ def test_control_characters_are_escaped_and_the_rest_kept():
     assert str(again) == str(exc) and again.key == exc.key
 
 
+@pytest.mark.slow
 @given(st.text(), st.text(), st.text())
 def test_any_message_key_and_hint_print_as_one_line(message, key, hint):
     text = str(RobotModelError(message, key=key or None, hint=hint or None))

@@ -133,6 +133,7 @@ def panda_case(panda, fault, q0=None, **options):
     return scaler, plant
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "fault, cause",
     [
@@ -187,6 +188,7 @@ def test_start_off_the_path_is_refused_then_approached(panda):
     assert np.abs(plant.q - q_end).max() < 5e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("period", ["compiled", "python"])
 def test_internal_error_turns_the_torque_off_then_resumes(panda, monkeypatch, period):
     """A bug inside the period (the time-law raising once, as any call of the

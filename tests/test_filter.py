@@ -176,6 +176,7 @@ def bound_schedule(draw, n):
     return out
 
 
+@pytest.mark.slow
 @given(
     bounds=bound_schedule(60),
     jumps=st.lists(st.floats(-5, 5), min_size=60, max_size=60),
@@ -199,6 +200,7 @@ def test_acceleration_inside_bounds_exactly(bounds, jumps, rdot, x0, xd0, dt):
 # Requirement 3: velocity bounds kept, or reached in minimum time.
 
 
+@pytest.mark.slow
 @given(
     bounds=st.lists(domain_bounds(vel_min=0.0), min_size=1, max_size=4),
     rdots=st.lists(st.floats(-2, 20), min_size=4, max_size=4),
@@ -220,6 +222,7 @@ def test_velocity_stays_inside_once_inside(bounds, rdots, x0, frac):
         assert vmin <= f.x_dot <= vmax * (1 + 1e-12)
 
 
+@pytest.mark.slow
 @given(
     b=domain_bounds(vel_min=0.0),
     excess=magnitude(-1.0, 1.5),
@@ -255,6 +258,7 @@ def test_velocity_returns_inside_in_minimum_steps(b, excess, y0, rd_frac, above)
 LP_BOUNDS = {"acc": (-1.0, 1.0), "vel": (-1.0, 0.5)}  # keeps the LPs small
 
 
+@pytest.mark.slow
 @settings(max_examples=60)
 @given(
     b=domain_bounds(**LP_BOUNDS),
@@ -285,6 +289,7 @@ def test_feasible_reference_hooked_in_minimum_time(b, rd_frac, dist, xd_frac, be
     assert np.abs(u[k:]).max() <= lock_tolerance(abs(rd) * T * len(u), T)
 
 
+@pytest.mark.slow
 def test_hooks_exactly_at_the_lp_optimum_on_fixed_cases():
     """The paper's deadbeat claim, stated sharply on a few fixed cases."""
     T = 1e-2
@@ -303,6 +308,7 @@ def test_hooks_exactly_at_the_lp_optimum_on_fixed_cases():
 # Requirement 5 and 2: lost and hooked again; bounds honoured at once.
 
 
+@pytest.mark.slow
 @settings(max_examples=40)
 @given(
     b=domain_bounds(vel_min=0.0, **LP_BOUNDS),
@@ -324,6 +330,7 @@ def test_jumping_reference_is_hooked_again_in_minimum_time(b, rd_frac, jump):
     assert_minimum_time(k, T, y0, yd0, rd, b, slack=2)
 
 
+@pytest.mark.slow
 @settings(max_examples=40)
 @given(
     b=domain_bounds(vel_min=0.0, **LP_BOUNDS),
@@ -350,6 +357,7 @@ def test_segment_faster_than_bounds_is_hooked_as_soon_as_feasible(
     assert_minimum_time(k, T, y0, yd0, v_slow, b, slack=2)
 
 
+@pytest.mark.slow
 @given(
     b1=domain_bounds(vel_min=0.0),
     b2=domain_bounds(vel_min=0.0),
@@ -372,6 +380,7 @@ def test_bounds_changed_mid_transient_apply_from_next_step(b1, b2, k_change):
 # Agreement with a literal transcription of (17)-(31).
 
 
+@pytest.mark.slow
 @given(
     bounds=st.lists(domain_bounds(), min_size=1, max_size=5),
     refs=st.lists(
@@ -435,6 +444,7 @@ def test_subnormal_ceiling_after_rounding_issue20_repro():
         assert f.x_dot <= 5e-324, cls
 
 
+@pytest.mark.slow
 @given(
     k=st.integers(1, 2**20),
     lo=st.sampled_from([0.0, -5e-324, -1e-310, -1.0]),
@@ -453,6 +463,7 @@ def test_subnormal_velocity_ceiling_holds(k, lo, hi, dt, rd, frac):
             assert 0.0 <= f.x_dot <= vmax, cls
 
 
+@pytest.mark.slow
 @given(
     am=st.one_of(
         st.floats(-39.0, -19.0).map(lambda e: -(10.0**e)),
@@ -480,6 +491,7 @@ def test_velocity_ceiling_holds_for_tiny_and_subnormal_bounds(
         assert 0.0 <= f.x_dot <= vmax * (1.0 + 1e-12)
 
 
+@pytest.mark.slow
 def test_velocity_ceiling_fuzz_short():
     """The fuzz of ``benchmarks/fuzz_filter.py`` (1e7 steps), shortened."""
     done, failures = filter_fuzz.run(seed=20240610, steps=30_000)
@@ -487,6 +499,7 @@ def test_velocity_ceiling_fuzz_short():
     assert failures == []
 
 
+@pytest.mark.slow
 @given(
     b=domain_bounds(acc=(-3.0, 3.0)),
     y=st.floats(-5, 5),
@@ -510,6 +523,7 @@ def test_velocity_form_of_the_law_agrees_with_the_transcription(b, y, xd_frac, r
 # Outside the paper's domain: the documented policy.
 
 
+@pytest.mark.slow
 @given(
     lo=st.one_of(st.floats(-50, 50), st.just(-INF), st.just(INF)),
     hi=st.one_of(st.floats(-50, 50), st.just(-INF), st.just(INF)),
@@ -588,6 +602,7 @@ def test_a_boundary_held_is_not_infeasible_a_limit_broken_is():
     assert FilterStatus.ACC_NO_BRAKE is FilterStatus.MUST_ACCELERATE  # old names
 
 
+@pytest.mark.slow
 @settings(max_examples=400)
 @given(
     lo=st.floats(-50.0, 50.0),

@@ -129,12 +129,14 @@ def assert_same(c, p):
     assert c[3] == p[3]
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None)
 @given(periods(), finite(), finite(), finite(), finite(), in_domain())
 def test_one_step_in_the_domain(dt, x, xd, r, rd, b):
     assert_same(*step_both(dt, x, xd, r, rd, b))
 
 
+@pytest.mark.slow
 @settings(max_examples=600, deadline=None)
 @given(periods(), finite(), finite(), finite(), finite(), any_bounds())
 def test_one_step_anywhere(dt, x, xd, r, rd, b):
@@ -143,6 +145,7 @@ def test_one_step_anywhere(dt, x, xd, r, rd, b):
     assert_same(*step_both(dt, x, xd, r, rd, b))
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(
     periods(),
@@ -241,6 +244,7 @@ def references(draw):
     return r, r_dot, bounds, dt, draw(finite(10.0)), draw(finite(10.0))
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(references())
 def test_batch_agrees_with_the_reference(case):
@@ -307,6 +311,7 @@ def test_the_pure_python_fallback_runs_on_its_own():
     assert out.stdout.split() == [repr(float(tr.x[-1])), repr(float(tr.x_dot.sum()))]
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(st.tuples(bound(), bound(), bound(), st.one_of(bound(), st.just(math.nan))))
 def test_the_kernel_builds_the_same_bounds(values):

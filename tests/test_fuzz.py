@@ -222,6 +222,7 @@ def _examples(data) -> int:
 # The config loader
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("config", CONFIGS, ids=lambda p: p.stem)
 def test_mutated_config_fails_clearly_or_runs_finite(config):
@@ -310,6 +311,7 @@ FOUND = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "stem, key, mutate", FOUND, ids=[f"{c[0]}-{c[1]}" for c in FOUND]
 )
@@ -414,6 +416,7 @@ NONE_ALLOWED = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 def test_cli_on_broken_files_exits_2_with_one_line_or_runs_finite(tmp_path):
     cases = _cli_cases(tmp_path)
@@ -457,6 +460,7 @@ def _in_range(v: float) -> bool:
     return -_MAX <= v <= _MAX
 
 
+@pytest.mark.slow
 @settings(max_examples=1500)
 @given(dt=st.one_of(ANY_FLOAT, st.sampled_from([5e-324, 1e-100, 1e100, 1.7e308])))
 def test_filter_rejects_a_nonsense_period(dt):
@@ -469,6 +473,7 @@ def test_filter_rejects_a_nonsense_period(dt):
     assert f.dt == dt and 1e-100 <= dt <= 1e100
 
 
+@pytest.mark.slow
 @settings(max_examples=1000)
 @given(
     dt=st.one_of(

@@ -82,6 +82,7 @@ def test_paper_profile_gives_the_toppra_minimum_time(paper):
     assert total == pytest.approx(6.032, abs=0.005)
 
 
+@pytest.mark.slow
 def test_prepass_is_cached_and_quick(panda):
     sc, _ = panda
     t0 = time.perf_counter()
@@ -110,6 +111,7 @@ def _check_run(res, x_final):
     return m
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("factor", [1, 3, 10, 100])
 def test_paper_path_references_too_fast(paper, factor):
@@ -122,6 +124,7 @@ def test_paper_path_references_too_fast(paper, factor):
         assert m["t_arrival"] <= 1.005 * 6.032
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("factor", [1, 3, 10, 100])
 def test_panda_path_references_too_fast(panda, factor):
@@ -160,6 +163,7 @@ def test_without_the_guard_the_paper_filter_is_trapped(paper):
     assert m["e_max"] > 1e-2
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 def test_a_motion_riding_the_boundary_must_brake_and_is_not_infeasible():
     """Issue 13: a Unitree Z1 spline with a reference several times too
@@ -282,6 +286,7 @@ def test_a_start_the_torques_cannot_leave_from_rest_is_refused():
     assert guard.s_min[0] == 0.0 < guard.s_max[0]
 
 
+@pytest.mark.slow
 def test_the_build_memory_grows_by_a_few_floats_a_grid_point(paper, monkeypatch):
     """Issue 22: a grid of 10^6 points on the paper's robot within 100 MB
     (benchmarks/bench_guard.py measures it). Here, the build's peak (Python

@@ -270,6 +270,7 @@ EXPECTED = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 def test_every_hostile_file_ends_in_one_escaped_line_within_limits(tmp_path):
     cases = _cases(tmp_path)
@@ -301,6 +302,7 @@ def _limited():  # in the child of subprocess.run
     resource.setrlimit(resource.RLIMIT_CPU, (5, 6))
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("what", ["alias bomb", "/dev/zero"])
 def test_the_command_itself_refuses_within_1_gb_and_5_s(tmp_path, what):
@@ -401,6 +403,7 @@ print(n, float(guard.profile()[1][0]), peak)
 """
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 def test_the_guard_of_a_100_joint_chain_fits_in_1_gb(tmp_path):
     """3001 x 100^2 pairs: 2.4 GB an array unchunked, as before this issue."""

@@ -130,6 +130,7 @@ def random_case(rng, limits):
     return (x, v, a), (r, r_dot, r_ddot), bool(rng.random() < 0.1)
 
 
+@pytest.mark.slow
 @compiled
 @pytest.mark.parametrize("name", sorted(LIMITS))
 def test_random_steps_are_the_reference_bit_for_bit(name):
@@ -151,6 +152,7 @@ def test_random_steps_are_the_reference_bit_for_bit(name):
     assert seen & every == every, seen
 
 
+@pytest.mark.slow
 @compiled
 @pytest.mark.parametrize("name", sorted(LIMITS))
 def test_random_velocity_caps_are_the_reference_bit_for_bit(name):
@@ -179,6 +181,7 @@ def test_random_velocity_caps_are_the_reference_bit_for_bit(name):
     assert capped > 50  # the cap stood for the velocity bound that often
 
 
+@pytest.mark.slow
 @compiled
 @pytest.mark.parametrize("name", sorted(LIMITS))
 def test_whole_runs_are_the_reference_bit_for_bit(name):
@@ -229,6 +232,7 @@ def test_bad_references_raise_as_the_reference():
         assert f.x > 0.1
 
 
+@pytest.mark.slow
 @compiled
 @pytest.mark.parametrize("case", ["plain", "fault_stop", "off_path"])
 def test_the_closed_loop_is_the_reference_bit_for_bit(monkeypatch, case):

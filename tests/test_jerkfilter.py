@@ -61,6 +61,7 @@ def assert_within(limits, T, rows, x0=0.0, v0=0.0, a0=0.0):
     assert np.all(jerk <= limits.jerk_max * (1 + tol)), jerk.max()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", CASES)
 @pytest.mark.parametrize("factor", [1, 3, 10, 100])
 def test_stop_at_the_end_near_the_minimum_time(case, factor):
@@ -136,6 +137,7 @@ def limits_and_state(draw):
     return limits, v, a
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, derandomize=True)
 @given(
     limits_and_state(),

@@ -18,6 +18,7 @@ def panda():
     return load_config(configs_dir() / "panda_line.yaml").build()
 
 
+@pytest.mark.slow
 def test_locator_finds_the_parameter_of_points_near_the_path(panda):
     path = panda.path
     loc = PathLocator(path)

@@ -61,6 +61,7 @@ def usage(res):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, duration", [("panda_line", 1.0), ("paper_xy", 5.0)])
 def test_heavier_plant_is_reported_and_the_margin_keeps_the_limits(name, duration):
     nominal = run(name, duration)
@@ -81,6 +82,7 @@ def test_heavier_plant_is_reported_and_the_margin_keeps_the_limits(name, duratio
     assert margin.t[first] < 0.6  # found within the first half second
 
 
+@pytest.mark.slow
 def test_margin_costs_little_on_the_nominal_plant():
     nominal = run("panda_line", 1.0)
     margin = run("panda_line", 1.0, margin=MARGIN)
@@ -91,6 +93,7 @@ def test_margin_costs_little_on_the_nominal_plant():
     assert 1.0 < ratio < 1.1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ur10", "xarm7"])
 def test_held_out_arms_heavier_plant_reported_and_kept_within_limits(name):
     """Arms with no config in the catalogue, on a joint-space segment ten

@@ -67,6 +67,7 @@ def test_exact_motion_is_used_as_read(xy):
         np.testing.assert_array_equal(s.q_dot, v)
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None)
 @given(noise=st.floats(0.0, 0.5), seed=st.integers(0, 2**16))
 def test_bounded_noise_of_any_level_gives_no_jump(xy, noise, seed):
@@ -187,6 +188,7 @@ def test_clock_takes_the_first_time_as_origin_and_follows_a_slip():
     assert fixed.period_of(100.0 + 50 * T, 0) == 50
 
 
+@pytest.mark.slow
 def test_limit_monitor_never_trips_along_the_path_but_trips_outside():
     cfg = load_config(configs_dir() / "panda_line.yaml")
     sc = cfg.build()

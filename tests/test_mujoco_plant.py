@@ -222,6 +222,7 @@ def _run(name, duration, **simulation):
     return run_config(cfg, scenario, duration=duration)
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("name", ["panda_line", "ur5_line"])
 @pytest.mark.parametrize(
@@ -280,6 +281,7 @@ def test_missing_mujoco_names_the_extra(monkeypatch):
         MujocoPlant(robot, np.zeros(2))
 
 
+@pytest.mark.slow
 def test_joined_robots_are_refused(tmp_path):
     cfg = load_config(configs_dir() / "two_pandas.yaml")
     robot = cfg.build().robot

@@ -55,6 +55,7 @@ def test_notebook_is_committed_without_outputs(path):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=_ids)
 def test_notebook_runs(path, tmp_path, monkeypatch):

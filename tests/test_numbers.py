@@ -123,6 +123,7 @@ def _refusable(text: str) -> bool:
     return bad
 
 
+@pytest.mark.slow
 @settings(max_examples=600)
 @given(text=expressions)
 def test_expressions_match_float_arithmetic_or_are_refused(text):
@@ -140,6 +141,7 @@ def test_expressions_match_float_arithmetic_or_are_refused(text):
     assert value == expected or (value != value and expected != expected), text
 
 
+@pytest.mark.slow
 @settings(max_examples=400)
 @given(text=st.text(max_size=300))
 def test_any_text_is_a_float_or_a_value_error(text):

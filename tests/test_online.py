@@ -41,6 +41,7 @@ def run(scaler, plant, steps, corrupt=None):
     return cmds
 
 
+@pytest.mark.slow
 def test_clean_run_reports_ok_then_finished(paper):
     sc, (kp, kv) = paper
     scaler = OnlineScaler(sc.robot, sc.path, sc.time_law, kp, kv, 1e-3, guard=True)
@@ -94,6 +95,7 @@ def test_jump_is_flagged_and_bridged(paper):
     assert np.abs(cmds[300].tau).max() < 15.0 + 1e-9
 
 
+@pytest.mark.slow
 def test_a_run_of_bad_samples_stops_the_robot_along_its_path(paper):
     scaler, plant, sc = make(paper, fault_limit=20)
 
@@ -262,6 +264,7 @@ def test_a_short_simulation_is_refused_clearly(paper):
         simulate(sc.robot, sc.path, sc.time_law, kp=kp, kv=kv, duration=1e-4)
 
 
+@pytest.mark.slow
 @settings(max_examples=6, deadline=None)
 @given(
     joint=st.integers(0, 1),
@@ -292,6 +295,7 @@ def test_any_encoder_step_is_measured_and_the_arm_stops_on_its_true_path(
     assert np.abs(plant.q - sc.path.evaluate(last.x)[0]).max() < 2e-3
 
 
+@pytest.mark.slow
 @settings(max_examples=6, deadline=None)
 @given(gap=st.integers(101, 2000), k0=st.integers(200, 1500), t0=st.floats(-1e6, 1e6))
 def test_any_long_gap_on_any_clock_realigns_and_resume_is_effective(paper, gap, k0, t0):
@@ -317,6 +321,7 @@ def test_any_long_gap_on_any_clock_realigns_and_resume_is_effective(paper, gap, 
     assert np.all(np.abs(plant.q) <= 1.0)  # within the position limits
 
 
+@pytest.mark.slow
 def test_resume_accepting_the_measurement_drops_the_offset_and_approaches(paper):
     """The readings after the step are taken as the truth: the arm, 0.2 m off
     the path in them, approaches it and then follows it (in that frame)."""

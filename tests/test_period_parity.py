@@ -98,6 +98,7 @@ def readings(rng, n: int, periods: int):
         yield qm, vm, k
 
 
+@pytest.mark.slow
 @compiled
 @pytest.mark.parametrize("name", ["panda", "ur5"])
 def test_the_screen_is_the_reference_bit_for_bit(name):
@@ -159,6 +160,7 @@ def estimators(robot, path, **kw):
     return fast, ref
 
 
+@pytest.mark.slow
 @compiled
 @pytest.mark.parametrize(
     ("name", "weighted", "guard", "friction"),
@@ -392,6 +394,7 @@ _PAYLOAD = {"payload": {"mass": 1.0}}  # FINISHED set, then latched
 _FRICTION = {"friction": 0.5}
 
 
+@pytest.mark.slow
 @compiled
 @pytest.mark.parametrize(
     ("name", "faults", "mismatch", "margin"),
@@ -459,6 +462,7 @@ def test_the_compiled_common_period_is_the_python_one_bit_for_bit(
         assert fast._main.finished and slow._main.finished
 
 
+@pytest.mark.slow
 @compiled
 def test_the_compiled_period_unpacks_as_python_does():
     """A path and a time-law of the user's returning lists, not tuples: the

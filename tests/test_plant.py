@@ -185,6 +185,7 @@ def test_brakes_stop_each_joint_at_its_torque_limit_deceleration(xy):
     np.testing.assert_array_equal(plant.q, q_held)
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("name", sorted(p.name for p in configs_dir().glob("*.yaml")))
 def test_adaptive_periods_stay_within_1e9_of_the_rk4_on_every_config(name):

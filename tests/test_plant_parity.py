@@ -73,6 +73,7 @@ def random_period(rng, robot, at_limit: bool):
     return q, v, np.clip(tau, -tmax, tmax)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integrator", ["adaptive", "rk4"])
 @pytest.mark.parametrize("name", ROBOTS)
 def test_compiled_and_python_periods_agree(monkeypatch, name, integrator):
@@ -158,6 +159,7 @@ def test_the_step_count_is_found_again_after_a_hard_period():
     assert plant.rk4_periods == 0
 
 
+@pytest.mark.slow
 def test_the_pure_python_fallback_runs_on_its_own():
     """With the environment variable set the kernel is not imported, and a
     period gives the same numbers."""
@@ -266,6 +268,7 @@ def test_compiled_and_python_exact_periods_agree_without_saturation(monkeypatch)
     assert fast.rk4_periods == slow.rk4_periods == 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["two_pandas", "paper_xy"])
 def test_compiled_and_python_tool_errors_agree(monkeypatch, name):
     """The tool error's forward-kinematics loop (``scaling._tool_error``),
@@ -286,6 +289,7 @@ def test_compiled_and_python_tool_errors_agree(monkeypatch, name):
     assert fast == slow > 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper_xy", "panda_spline"])
 def test_compiled_and_python_recordings_agree(monkeypatch, name):
     """``simulate``'s series recorded by the compiled recorder and by the

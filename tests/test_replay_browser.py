@@ -242,6 +242,7 @@ def short_paper_runs() -> list:
     ]
 
 
+@pytest.mark.slow
 def test_small_replay_in_the_browser(browser, tmp_path):
     runs = short_paper_runs()
     page = write_replay(runs, tmp_path / "short.html", title="short paper case")

@@ -109,6 +109,7 @@ CONFIGS = ("panda_line", "panda_franka", "ur5_line")
 ENGINES = ("builtin", "mujoco")
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("plant", [ARMATURE, FRICTION, PAYLOAD], ids=str)
@@ -118,6 +119,7 @@ def test_mismatched_arm_tracks_within_1e_2_rad(name, plant, engine):
     check(run(name, plant, engine=engine), rest=1e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("name", CONFIGS)
@@ -125,6 +127,7 @@ def test_configs_own_noise_tracks_within_1e_2_rad(name, engine):
     check(run(name, noise=True, engine=engine), rest=1e-2)
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 def test_noise_on_a_path_riding_the_velocity_limit():
     """panda_spline rides a joint's velocity limit for half a second in a
@@ -139,6 +142,7 @@ def test_noise_on_a_path_riding_the_velocity_limit():
     assert res.scaler_status[-1] & ScalerStatus.FINISHED
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("name", CONFIGS)
 def test_model_told_the_armature_and_friction_tracks_as_the_nominal(name):
@@ -150,6 +154,7 @@ def test_model_told_the_armature_and_friction_tracks_as_the_nominal(name):
     assert told <= 2.0 * nominal, (told, nominal)
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 def test_an_exact_stop_at_speed_does_not_kick_the_disturbance_estimate():
     """panda_circle arrives at its end at 0.74 m/s and stops there in one
@@ -166,6 +171,7 @@ def test_an_exact_stop_at_speed_does_not_kick_the_disturbance_estimate():
     assert res.scaler_status[-1] & ScalerStatus.FINISHED
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 def test_panda_line_armature_error_cut_by_the_estimate():
     """panda_line's wrist (joint 7, 6.7e-3 kg m^2 in the model) carries 16

@@ -41,6 +41,7 @@ def without_filter():
     return scale_trajectory(PAPER, use_filter=False)
 
 
+@pytest.mark.slow
 def test_paper_without_filter(without_filter):
     m = without_filter.metrics
     assert m["e_max"] == pytest.approx(0.1619, rel=0.01)
@@ -126,6 +127,7 @@ def test_noiseless_run_measures_the_true_state(with_filter):
     assert m["e_max_component"] <= m["e_max"] <= np.sqrt(2) * m["e_max_component"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("use_filter", [True, False])
 def test_the_plant_integrators_agree_on_the_paper_figures(
     use_filter, with_filter, without_filter
@@ -187,6 +189,7 @@ def test_path_errors_match_an_independent_computation(noisy):
     assert m["e_max_measured_component"] > 3 * m["e_max_component"]
 
 
+@pytest.mark.slow
 def test_tool_error_matches_an_independent_computation():
     """``e_tool_max`` of a run of two arms (two tool frames), recomputed
     sample by sample from fresh frame placements."""
@@ -234,6 +237,7 @@ def test_recorded_measurement_is_what_the_scaler_was_fed(noisy):
     assert set(res.series()) >= {"q_meas", "q_dot_meas"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("distribution", ["uniform", "gaussian"])
 def test_measured_error_is_the_noise_within_the_true_error_on_every_seed(
     distribution,

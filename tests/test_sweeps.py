@@ -612,6 +612,7 @@ def test_pass_and_fail_follow_the_criteria(serial_tiny):
     assert "worst runs by e_max:" in text
 
 
+@pytest.mark.slow
 def test_scenarios_are_built_once_per_process(serial_panda, client):
     # The payload and the noise seed change nothing the build makes: one
     # build checks them all and is reused by every run in this process...
@@ -624,6 +625,7 @@ def test_scenarios_are_built_once_per_process(serial_panda, client):
     assert speeds.builds == 2
 
 
+@pytest.mark.slow
 def test_worker_processes_give_the_serial_table_without_building(
     serial_tiny, serial_panda
 ):
@@ -638,6 +640,7 @@ def test_worker_processes_give_the_serial_table_without_building(
     assert_same_table(sweep(TINY, workers=2).table, serial_tiny.table)
 
 
+@pytest.mark.slow
 def test_spawned_worker_processes_give_the_serial_table(serial_tiny, monkeypatch):
     monkeypatch.setenv("TRAJSCALE_SWEEP_START", "spawn")
     said = []
@@ -653,6 +656,7 @@ def test_an_unknown_backend_is_refused():
         sweep(TINY, workers=2, backend="threads")
 
 
+@pytest.mark.slow
 def test_local_cluster_gives_the_serial_table(serial_tiny, serial_panda, client):
     assert_same_table(sweep(TINY, client=client).table, serial_tiny.table)
     assert_same_table(sweep(PANDA, client=client).table, serial_panda.table)
@@ -696,6 +700,7 @@ def remote(tmp_path_factory):
                     p.wait()
 
 
+@pytest.mark.slow
 def test_a_dask_scheduler_and_worker_give_the_serial_table(
     remote, serial_tiny, serial_panda
 ):
@@ -707,6 +712,7 @@ def test_a_dask_scheduler_and_worker_give_the_serial_table(
     assert_same_table(sweep(PANDA, scheduler=remote).table, serial_panda.table)
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_one_line(monkeypatch):
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 1.0)
     with pytest.raises(
@@ -754,6 +760,7 @@ FAULTY = {
 }
 
 
+@pytest.mark.slow
 def test_a_run_that_raises_is_a_row_with_its_message(client):
     plugin = Faults(raises={0.7})
     plugin.setup()  # in this process
@@ -776,6 +783,7 @@ def test_a_run_that_raises_is_a_row_with_its_message(client):
         client.unregister_worker_plugin("faults")
 
 
+@pytest.mark.slow
 def test_killed_workers_are_replaced_and_every_run_is_in_the_table_once(
     client, tmp_path
 ):
@@ -811,6 +819,7 @@ def test_killed_workers_are_replaced_and_every_run_is_in_the_table_once(
     assert_same_table(again.table, reference)
 
 
+@pytest.mark.slow
 def test_the_process_pool_replaces_killed_workers_and_fails_a_run_killing_all(
     tmp_path,
 ):
@@ -842,6 +851,7 @@ def test_the_process_pool_replaces_killed_workers_and_fails_a_run_killing_all(
     assert result.lost_workers == deaths
 
 
+@pytest.mark.slow
 def test_ctrl_c_leaves_a_resumable_file(serial_tiny, client, tmp_path):
     for name, where in (
         ("serial", {"workers": 1}),
@@ -872,6 +882,7 @@ def test_a_file_of_another_sweep_is_refused(serial_tiny, tmp_path):
         sweep({**TINY, "set": {"simulation.duration": 0.25}}, out=out, workers=1)
 
 
+@pytest.mark.slow
 def test_parts_left_by_a_killed_sweep_are_read_back(serial_tiny, tmp_path):
     """A sweep killed (no Ctrl-C, no merge): its part files are kept and read."""
     out = tmp_path / "k.parquet"
@@ -895,6 +906,7 @@ def test_parts_left_by_a_killed_sweep_are_read_back(serial_tiny, tmp_path):
 # The command line
 
 
+@pytest.mark.slow
 def test_cli_sweep_prints_the_summary_and_writes_the_table(tmp_path, capsys):
     f = write(tmp_path / "tiny.yaml", TINY)
     out = tmp_path / "res.parquet"
@@ -965,6 +977,7 @@ def test_cli_progress_on_a_terminal(tmp_path, monkeypatch, capsys):
     assert plain.text.count("\n") == 10 and "\r" not in plain.text
 
 
+@pytest.mark.slow
 def test_cli_sigint_then_the_same_command_goes_on(tmp_path, capsys):
     six = {
         "base": "paper_xy",
@@ -999,6 +1012,7 @@ def test_cli_sigint_then_the_same_command_goes_on(tmp_path, capsys):
     assert_same_table(final[final["index"].isin(done["index"])], done)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("backend", "said"),
     [
@@ -1029,6 +1043,7 @@ def test_the_catalogue_has_the_issues_sweeps(capsys):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.parametrize("name", SWEEPS)
 def test_every_bundled_sweep_runs_by_name_at_a_small_count(name, client, tmp_path):

@@ -61,6 +61,7 @@ def test_limits_and_profiles_load_with_their_keys():
         load_robot("panda", limits={"jerk": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, -7.0]})
 
 
+@pytest.mark.slow
 def test_tables_have_the_exact_x_derivatives(franka):
     robot, path = franka.robot, franka.path
     xs = np.linspace(0.0123, path.x_final - 0.0123, 9)
@@ -99,6 +100,7 @@ def test_jerk_and_torque_rate_are_the_time_derivatives(franka):
     np.testing.assert_allclose(rate, (tau_p - tau_m) / (2 * h), rtol=1e-5, atol=1e-4)
 
 
+@pytest.mark.slow
 def test_viable_top_matches_the_closed_form_on_a_segment():
     # No gravity, no torque limit to speak of: constant path bounds, whose
     # viable set ConstantJerkLimits has in closed form.
@@ -152,6 +154,7 @@ def commanded_usage(robot, path, rows, T=1e-3):
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("factor", [1, 3, 10, 100])
 def test_xy_path_with_jerk_any_reference_speed(xy_jerk, factor):
     # r(t) = factor * 2 pi / T_slow: 1x is about the speed the limits allow
@@ -191,6 +194,7 @@ def test_a_reference_that_reaches_the_end_at_speed_is_stopped_in_time(xy_jerk, s
     assert (len(rows) - 1) * 1e-3 >= t_ref_end
 
 
+@pytest.mark.slow
 def test_panda_franka_closed_loop_is_a_motion_a_real_panda_accepts(franka):
     res = scale_trajectory(configs_dir() / "panda_franka.yaml")
     m = res.metrics
@@ -231,6 +235,7 @@ def test_acceleration_limits_alone_narrow_the_second_order_bounds():
     assert t_star <= m["t_arrival"] <= 1.01 * t_star
 
 
+@pytest.mark.slow
 def test_a_fault_stop_brakes_within_the_jerk_limits_then_resumes(franka):
     # Positions lost 0.25 s into the run: the third-order filter brakes along
     # the path (a stop, BAD_MEASUREMENT then FAULT_STOP), its commands within
@@ -451,6 +456,7 @@ def lead_of(res):
     return np.array(out)
 
 
+@pytest.mark.slow
 def test_a_lagging_arm_holds_the_path_parameter_back():
     """Armature 0.1 and damping 1 in the plant, unknown to the scaler: the
     arm lags (0.096 rad along the path, e_max 0.137 rad, measured without
@@ -492,6 +498,7 @@ def test_a_lagging_arm_holds_the_path_parameter_back():
     assert not np.any(free.status.astype(int) & capped)
 
 
+@pytest.mark.slow
 def test_nominal_panda_franka_never_meets_the_governor(franka):
     """Without model error the arm follows within the noise: the governor
     (half the lead, 0.025 rad, before it acts) never caps the filter, so
@@ -505,6 +512,7 @@ def test_nominal_panda_franka_never_meets_the_governor(franka):
     assert a.metrics["t_arrival"] == pytest.approx(0.917, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_finished_never_clears_once_set_with_a_payload():
     """panda_line with a 1 kg payload the scaler does not know: FINISHED
     used to flicker (set at 0.592 s, cleared 0.598-0.654 s, set again)."""

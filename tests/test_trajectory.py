@@ -150,6 +150,7 @@ def _pendulum(tmp_path, path: dict):
     return load_config(f).build().path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("form", ["csv", "csv with a header", "npy"])
 def test_a_waypoints_file_gives_the_inline_path(tmp_path, form):
     points = np.array(WAYPOINTS)

@@ -207,6 +207,7 @@ def test_strip_chart_peaks_keep_spikes_between_frames():
     np.testing.assert_array_equal(_per_frame(values, rows, peak=True), [0, 0, 5, 0, 0])
 
 
+@pytest.mark.slow
 def test_thinning_keeps_the_polyline_within_its_tolerance():
     rng = np.random.default_rng(3)
     for _ in range(20):
@@ -382,6 +383,7 @@ def png_size(path) -> tuple[int, int]:
     return struct.unpack(">II", head[16:24])
 
 
+@pytest.mark.slow
 def test_figures_are_readable_pngs(paper_runs, tmp_path):
     files = write_figures(paper_runs[0], tmp_path / "figs", title="short")
     kinds = figure_kinds(paper_runs[0].robot)
@@ -398,6 +400,7 @@ def test_figure_files_are_named_by_run():
     assert _tags(runs) == ["filter_1", "no_filter", "filter_2"]
 
 
+@pytest.mark.slow
 def test_figures_of_a_robot_with_two_tools(composite_run, tmp_path):
     files = write_figures(composite_run, tmp_path)
     kinds = figure_kinds(composite_run.robot)
@@ -418,6 +421,7 @@ def test_joint_panels_are_laid_out_in_a_grid():
         assert cols <= 3 and (rows <= 5 or n > 15)
 
 
+@pytest.mark.slow
 def test_coinciding_curves_stay_visible(paper_runs, tmp_path):
     """The reference band shows on both sides of the line drawn over it."""
     from PIL import Image
@@ -452,6 +456,7 @@ def test_viz_imports_nothing_heavy():
 # Command line
 
 
+@pytest.mark.slow
 def test_cli_writes_replay_with_comparison_and_figures(short_paper_file, tmp_path):
     html, figs = tmp_path / "replay.html", tmp_path / "figs"
     args = ["run", str(short_paper_file), "--html", str(html), "--plots", str(figs)]
@@ -473,6 +478,7 @@ def test_cli_no_filter_replays_that_run_alone(short_paper_file, tmp_path):
     assert not any(p.startswith("/meshcat/run1") for p in objects(page_commands(text)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "module, option, hint",
     [
@@ -507,6 +513,7 @@ def test_cli_missing_package_is_one_line_status_2(
     assert proc.stdout == ""  # it fails before simulating
 
 
+@pytest.mark.slow
 def test_a_robot_with_jerk_limits_gets_their_figures_and_panel(tmp_path):
     from trajscale import Ellipse, simulate
     from trajscale.timelaw import Linear

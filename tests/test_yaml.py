@@ -55,6 +55,7 @@ def _key_paths(data, prefix=""):
             yield from _key_paths(v, key)
 
 
+@pytest.mark.slow
 @settings(max_examples=300)
 @given(data=documents, flow=st.booleans())
 def test_within_bounds_it_loads_what_safe_load_loads(data, flow):
@@ -138,6 +139,7 @@ def test_yaml_errors_have_a_line(text, match):
     assert info.value.line is not None
 
 
+@pytest.mark.slow
 @settings(max_examples=300)
 @given(
     cut=st.integers(0, 10**6),
