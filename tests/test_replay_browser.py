@@ -249,6 +249,7 @@ def test_small_replay_in_the_browser(browser, tmp_path):
     check_replay(browser, page, runs, "short_paper")
 
 
+@pytest.mark.slow  # and left to .ci/run by its own marker
 @pytest.mark.browser_catalogue
 @pytest.mark.parametrize("name", CONFIGS)
 def test_catalogue_replay_in_the_browser(browser, name, tmp_path):

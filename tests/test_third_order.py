@@ -72,6 +72,7 @@ def test_tables_have_the_exact_x_derivatives(franka):
         np.testing.assert_allclose(t0[:, dk], fd, rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_jerk_and_torque_rate_are_the_time_derivatives(franka):
     # Along x(t) with a constant path jerk, the tables' jerk and torque rate
     # (at exactly x, t = 0) against time differences of the joint
@@ -175,6 +176,7 @@ def test_xy_path_with_jerk_any_reference_speed(xy_jerk, factor):
         assert (len(rows) - 1) * 1e-3 <= 1.10 * t_star
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("speed", [0.2, 0.5])
 def test_a_reference_that_reaches_the_end_at_speed_is_stopped_in_time(xy_jerk, speed):
     """A time-law slow enough to be tracked exactly that arrives at the path's
@@ -296,6 +298,7 @@ def command_usage(commands, tau_cmd, robot, T=1e-3):
     }
 
 
+@pytest.mark.slow  # the franka fixture: a build of seconds
 def test_approach_bounds_hold_every_limit_along_the_segment(franka):
     # Against the limits at 201 postures and over the extreme states of the
     # bounds (not the 17 postures the bounds were found at).
@@ -356,6 +359,7 @@ def check_third_order_approach(rec, scaler, robot, q_from, q_to):
     return first, last
 
 
+@pytest.mark.slow
 def test_a_start_off_the_path_is_approached_in_third_order(franka):
     # Off the start by 0.05 rad on two joints: the first readings held
     # where the arm is while the start check decides, refused and held, then
@@ -387,6 +391,7 @@ def test_a_start_off_the_path_is_approached_in_third_order(franka):
     assert fs.at_rest(plant, franka.robot, tol=1e-2)
 
 
+@pytest.mark.slow  # the franka fixture: a build of seconds
 def test_a_resume_after_a_torque_off_approaches_in_third_order(franka):
     # Every reading lost mid-path: torque off, the brakes stop the arm off
     # its path; resume() approaches it and runs to the end, every limit held
@@ -530,6 +535,7 @@ def test_finished_never_clears_once_set_with_a_payload():
     assert first > 0 and res.t[first] >= res.metrics["t_arrival"]
 
 
+@pytest.mark.slow  # the franka fixture: a build of seconds
 def test_lead_options_are_checked_and_none_turns_the_governor_off(franka):
     from trajscale import ConfigError, OnlineScaler
 
@@ -547,6 +553,7 @@ def test_lead_options_are_checked_and_none_turns_the_governor_off(franka):
             make(**bad)
 
 
+@pytest.mark.slow  # the franka fixture: a build of seconds
 def test_an_arm_that_never_follows_does_not_trap_the_governed_filter(franka):
     """Readings stuck at the start (the arm does not move at all): the lead
     governor holds x back to its creep (a twentieth of the allowed lead per
