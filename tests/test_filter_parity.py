@@ -5,8 +5,11 @@
 law it transcribes. Both are driven here with the same random inputs, inside
 the paper's domain and outside it (infinite, one-signed, empty and subnormal
 bounds, extreme periods), over single steps and runs: commands and states
-agree to 1e-12 relative (in fact bit-for-bit: the kernel is built without
-floating-point contraction), statuses and errors exactly. The batch
+are exactly equal (``==``: the same doubles, the kernel being built without
+floating-point contraction, except that a zero may differ in its sign: the
+kernel returns ``0.0`` where the reference's arithmetic gives ``-0.0``, for
+instance ``u`` and ``x_dot`` from ``x_dot = -0.0``), statuses and errors
+exactly. The batch
 ``filter_reference`` is checked against ``py_filter_reference`` the same way,
 and a subprocess checks the pure-Python fallback
 (``TRAJSCALE_PURE_PYTHON=1``).
@@ -40,10 +43,13 @@ PURE = os.environ.get(PURE_PYTHON_ENV, "") not in ("", "0")
 
 
 def same(a: float, b: float) -> bool:
-    """Equal to 1e-12 relative (or both NaN)."""
-    if a == b or (a != a and b != b):
-        return True
-    return math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0)
+    """Exactly equal (``0.0 == -0.0``), or both NaN."""
+    return a == b or (a != a and b != b)
+
+
+def assert_same_bits(a, b) -> None:
+    """Arrays exactly equal element by element (NaN where the other is NaN)."""
+    np.testing.assert_array_equal(a, b, strict=True)
 
 
 def test_the_kernel_is_built_unless_disabled():
@@ -123,12 +129,14 @@ def assert_same(c, p):
     assert c[3] == p[3]
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None)
 @given(periods(), finite(), finite(), finite(), finite(), in_domain())
 def test_one_step_in_the_domain(dt, x, xd, r, rd, b):
     assert_same(*step_both(dt, x, xd, r, rd, b))
 
 
+@pytest.mark.slow
 @settings(max_examples=600, deadline=None)
 @given(periods(), finite(), finite(), finite(), finite(), any_bounds())
 def test_one_step_anywhere(dt, x, xd, r, rd, b):
@@ -137,6 +145,7 @@ def test_one_step_anywhere(dt, x, xd, r, rd, b):
     assert_same(*step_both(dt, x, xd, r, rd, b))
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(
     periods(),
@@ -235,6 +244,7 @@ def references(draw):
     return r, r_dot, bounds, dt, draw(finite(10.0)), draw(finite(10.0))
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(references())
 def test_batch_agrees_with_the_reference(case):
@@ -247,7 +257,7 @@ def test_batch_agrees_with_the_reference(case):
         return
     p = py_filter_reference(*case)
     for a, b in ((c.x, p.x), (c.x_dot, p.x_dot), (c.x_ddot, p.x_ddot)):
-        np.testing.assert_allclose(a, b, rtol=1e-12, atol=0.0)
+        assert_same_bits(a, b)
     np.testing.assert_array_equal(c.status, p.status)
     assert c.status.dtype == np.int64
 
@@ -301,6 +311,7 @@ def test_the_pure_python_fallback_runs_on_its_own():
     assert out.stdout.split() == [repr(float(tr.x[-1])), repr(float(tr.x_dot.sum()))]
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(st.tuples(bound(), bound(), bound(), st.one_of(bound(), st.just(math.nan))))
 def test_the_kernel_builds_the_same_bounds(values):
