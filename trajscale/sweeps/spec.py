@@ -73,6 +73,7 @@ from .._yaml import kind_of as _kind
 from .._yaml import line_of, read_yaml_file
 from ..exceptions import ConfigError
 from .cases import parse_config
+from .design import Axis, Origin, Sweep, _under, case_key  # noqa: F401 (re-exported)
 from .keys import (
     SPEED_KEY,
     _assign,
@@ -82,7 +83,6 @@ from .keys import (
 )
 from .schema import _NAME, MAX_CASES, MAX_VALUES, Distribution, GridForm, SweepFile
 from .schema import sweep_error as _sweep_error
-from .sweep import Axis, Origin, Sweep, _under, case_key  # noqa: F401 (re-exported)
 
 __all__ = [
     "DEFAULT_CRITERIA",

@@ -1,4 +1,4 @@
-"""A validated sweep: its runs, each one's config, key and place in the file.
+"""A validated sweep, its design: its runs, each one's config, key and line.
 
 :func:`trajscale.sweeps.spec.load_sweep` makes a :class:`Sweep` of a sweep
 file (the format is in :mod:`trajscale.sweeps.spec`); run ``i``'s config is
