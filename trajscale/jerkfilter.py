@@ -534,17 +534,28 @@ class PyJerkFilter:
         """The next state of the position tracking law, or ``None``.
 
         Ruckig brings the tracking error to zero with this period's bounds,
-        shifted by the reference's velocity and acceleration.
+        shifted by the reference's velocity and acceleration. ``None`` without
+        asking it where the reference is at rest and the hardest stop within
+        these bounds passes it (the shield's jerk then runs, as when Ruckig
+        fails).
         """
         jerk = self._ruckig_jerk(j_lo, j_hi)
         min_acc, max_acc = a_lo - r_ddot, a_hi - r_ddot
         if not (jerk > 0.0 and min_acc < 0.0 < max_acc):
             return None
-        inp, out = self._inp, self._out
-        inp.current_position = [self.x - r]
-        inp.current_velocity = [self.x_dot - r_dot]
-        inp.current_acceleration = [self.x_ddot - r_ddot]
+        y, y_dot, y_ddot = self.x - r, self.x_dot - r_dot, self.x_ddot - r_ddot
         room = 1e-9 * (v_max + 1e-9)  # Ruckig wants the target strictly inside
+        if r_dot <= room and min_acc <= y_ddot <= max_acc:
+            # A reference at rest that even the hardest stop within these
+            # bounds passes: Ruckig's only profiles overshoot it and come back
+            # at -room, so it fails (after ~40 us) or returns a crawl of days.
+            over = stop_distance(y_dot, y_ddot, jerk, jerk, -min_acc)
+            if over < math.inf and y + over > 1e-9 * (1.0 + abs(y)):
+                return None
+        inp, out = self._inp, self._out
+        inp.current_position = [y]
+        inp.current_velocity = [y_dot]
+        inp.current_acceleration = [y_ddot]
         inp.max_velocity = [max(v_max - r_dot, room)]
         inp.min_velocity = [min(-r_dot, -room)]
         inp.max_acceleration = [max_acc]

@@ -114,6 +114,8 @@ int const_viable(const Const *c, double x, double v, double *lo_out, double *hi_
 int lim_viable(const Limits *L, double x, double v, double *lo_out, double *hi_out);
 int lim_top(const Limits *L, double x, double *out);
 int lim_local(const Limits *L, double x, Local *out);
+/* jerklimits.stop_distance(v, a, jd, ju, floor) into out: 0, -1 an error. */
+int stop_distance(double v, double a, double jd, double ju, double floor_, double *out);
 /* The module function stop_distance(v, a, jd, ju, floor). */
 PyObject *limits_stop_distance(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
 extern PyTypeObject LimitsType;

@@ -3,8 +3,8 @@
  * zone's trajscale.jerklimits.ConstantJerkLimits and stop_distance). */
 #include "jerk.h"
 
-/* The module function stop_distance(v, a, jd, ju, floor). */
-static int
+/* jerklimits.stop_distance(v, a, jd, ju, floor) into out. */
+int
 stop_distance(double v, double a, double jd, double ju, double floor_, double *out)
 {
     if (a < 0.0 && a * a > 2.0 * ju * v * (1 + 1e-12) + 1e-300) {

@@ -114,9 +114,18 @@ nominal(Jerk *f, double r, double r_dot, double r_ddot, double v_max, double a_l
         PyErr_SetString(PyExc_AttributeError, "JerkFilter: no Ruckig objects");
         return -1;
     }
+    double y = f->x - r, y_dot = f->x_dot - r_dot, y_ddot = f->x_ddot - r_ddot;
     double room = 1e-9 * (v_max + 1e-9);
-    if (set1(inp, s_cur_p, f->x - r) < 0 || set1(inp, s_cur_v, f->x_dot - r_dot) < 0 ||
-        set1(inp, s_cur_a, f->x_ddot - r_ddot) < 0 ||
+    if (r_dot <= room && min_acc <= y_ddot && y_ddot <= max_acc) {
+        /* A reference at rest that the hardest stop passes: no profile. */
+        double over;
+        if (stop_distance(y_dot, y_ddot, jerk, jerk, -min_acc, &over) < 0)
+            return -1;
+        if (over < INFINITY && y + over > 1e-9 * (1.0 + fabs(y)))
+            return 0;
+    }
+    if (set1(inp, s_cur_p, y) < 0 || set1(inp, s_cur_v, y_dot) < 0 ||
+        set1(inp, s_cur_a, y_ddot) < 0 ||
         set1(inp, s_max_v, py_max(v_max - r_dot, room)) < 0 ||
         set1(inp, s_min_v, py_min(-r_dot, -room)) < 0 || set1(inp, s_max_a, max_acc) < 0 ||
         set1(inp, s_min_a, min_acc) < 0 || set1(inp, s_max_j, jerk) < 0)
@@ -124,12 +133,12 @@ nominal(Jerk *f, double r, double r_dot, double r_ddot, double v_max, double a_l
     int got = ruckig(f, inp);
     if (got <= 0)
         return got;
-    double y, yd, ydd, T = f->dt;
-    if (get1(f->out, s_new_p, &y) < 0 || get1(f->out, s_new_v, &yd) < 0 ||
-        get1(f->out, s_new_a, &ydd) < 0)
+    double e, e_dot, e_ddot, T = f->dt; /* the error a period later */
+    if (get1(f->out, s_new_p, &e) < 0 || get1(f->out, s_new_v, &e_dot) < 0 ||
+        get1(f->out, s_new_a, &e_ddot) < 0)
         return -1;
-    s[0] = r + T * (r_dot + 0.5 * T * r_ddot) + y;
-    s[1] = r_dot + T * r_ddot + yd;
-    s[2] = r_ddot + ydd;
+    s[0] = r + T * (r_dot + 0.5 * T * r_ddot) + e;
+    s[1] = r_dot + T * r_ddot + e_dot;
+    s[2] = r_ddot + e_ddot;
     return 1;
 }
