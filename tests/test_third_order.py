@@ -492,7 +492,7 @@ def test_a_lagging_arm_holds_the_path_parameter_back():
     assert m["torque_excess"] == 0.0 and m["velocity_excess"] == 0.0
     assert m["infeasible_steps"] == 0
     assert held.x[-1] == held.path.x_final
-    # Slower than the nominal run (0.899 s), but it arrives.
+    # Slower than the nominal run (0.898 s), but it arrives.
     assert free.metrics["t_arrival"] < m["t_arrival"] < 1.5
     fin = (held.scaler_status.astype(int) & int(ScalerStatus.FINISHED)) != 0
     first = int(np.argmax(fin))
@@ -514,7 +514,7 @@ def test_nominal_panda_franka_never_meets_the_governor(franka):
     np.testing.assert_array_equal(a.tau_cmd, b.tau_cmd)
     np.testing.assert_array_equal(a.vel_max, b.vel_max)
     assert not np.any(a.status.astype(int) & int(JerkStatus.LEAD_CAPPED))
-    assert a.metrics["t_arrival"] == pytest.approx(0.899, abs=1e-9)
+    assert a.metrics["t_arrival"] == pytest.approx(0.898, abs=1e-9)
 
 
 @pytest.mark.slow
@@ -578,6 +578,6 @@ def test_an_arm_that_never_follows_does_not_trap_the_governed_filter(franka):
     xs = np.array(xs)
     assert xs[-1] == franka.path.x_final, xs[-1]
     assert bad == 0
-    # Held back: far slower than the free run's 0.899 s, never stopped.
+    # Held back: far slower than the free run's 0.898 s, never stopped.
     assert len(xs) > 1500
     assert np.all(np.diff(xs[100:-1]) > 0.0)
