@@ -303,18 +303,20 @@ class PyJerkFilter:
                 max(pj_lo, c.jerk_min),
                 min(pj_hi, c.jerk_max),
             )
-            nominal = self._nominal(r, r_dot, r_ddot, v_max, *inner) or self._nominal(
-                r, r_dot, r_ddot, v_max, *bounds
-            )
+            nominal = self._nominal(
+                r, r_dot, r_ddot, v_max, *inner, x_end
+            ) or self._nominal(r, r_dot, r_ddot, v_max, *bounds, x_end)
             if r < x_end and not _stops_in(nominal, c):
                 # Tracking a reference that is still moving would overrun
                 # the end (a time-law that reaches it at speed): the stop at
                 # the end within the zone's bounds instead, time-optimal.
-                nominal = self._nominal(x_end, 0.0, 0.0, v_max, *inner) or nominal
+                nominal = (
+                    self._nominal(x_end, 0.0, 0.0, v_max, *inner, x_end) or nominal
+                )
         elif outrun:
             nominal = self._nominal_velocity(r_dot, r_ddot, *bounds)
         else:
-            nominal = self._nominal(r, r_dot, r_ddot, v_ceiling, *bounds)
+            nominal = self._nominal(r, r_dot, r_ddot, v_ceiling, *bounds, x_end)
         if nominal is None:
             status |= _Bits.NOMINAL_FAILED
             j_nom = j_lo if a > 0.5 * (a_lo + a_hi) else j_hi
@@ -530,14 +532,14 @@ class PyJerkFilter:
             return None
         return out.new_position[0], out.new_velocity[0], out.new_acceleration[0]
 
-    def _nominal(self, r, r_dot, r_ddot, v_max, a_lo, a_hi, j_lo, j_hi):
+    def _nominal(self, r, r_dot, r_ddot, v_max, a_lo, a_hi, j_lo, j_hi, x_end):
         """The next state of the position tracking law, or ``None``.
 
         Ruckig brings the tracking error to zero with this period's bounds,
         shifted by the reference's velocity and acceleration. ``None`` without
-        asking it where the reference is at rest and the hardest stop within
-        these bounds passes it (the shield's jerk then runs, as when Ruckig
-        fails).
+        asking it where the reference is at rest at the path end ``x_end``
+        and the hardest stop within these bounds passes it (the shield's jerk
+        then runs, as when Ruckig fails).
         """
         jerk = self._ruckig_jerk(j_lo, j_hi)
         min_acc, max_acc = a_lo - r_ddot, a_hi - r_ddot
@@ -545,10 +547,11 @@ class PyJerkFilter:
             return None
         y, y_dot, y_ddot = self.x - r, self.x_dot - r_dot, self.x_ddot - r_ddot
         room = 1e-9 * (v_max + 1e-9)  # Ruckig wants the target strictly inside
-        if r_dot <= room and min_acc <= y_ddot <= max_acc:
-            # A reference at rest that even the hardest stop within these
-            # bounds passes: Ruckig's only profiles overshoot it and come back
+        if r >= x_end and r_dot <= room and min_acc <= y_ddot <= max_acc:
+            # At rest at the end, which even the hardest stop within these
+            # bounds passes: Ruckig's only profiles pass the end and come back
             # at -room, so it fails (after ~40 us) or returns a crawl of days.
+            # The path's bounds ahead stop it in time: the shield's wall.
             over = stop_distance(y_dot, y_ddot, jerk, jerk, -min_acc)
             if over < math.inf and y + over > 1e-9 * (1.0 + abs(y)):
                 return None

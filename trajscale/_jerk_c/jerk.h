@@ -159,7 +159,7 @@ int shield(Jerk *f, double j_nom, double j_lo, double j_hi, const Local *there,
 int nominal_velocity(Jerk *f, double v_target, double a_target, double a_lo, double a_hi,
                      double j_lo, double j_hi, double *s);
 int nominal(Jerk *f, double r, double r_dot, double r_ddot, double v_max, double a_lo,
-            double a_hi, double j_lo, double j_hi, double *s);
+            double a_hi, double j_lo, double j_hi, double x_end, double *s);
 
 /* viable.c: one layer of the viable-set programme (ViableSet._layer). */
 PyObject *viable_layer(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);

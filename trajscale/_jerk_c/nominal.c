@@ -100,10 +100,10 @@ nominal_velocity(Jerk *f, double v_target, double a_target, double a_lo, double 
     return 1;
 }
 
-/* _nominal(r, r_dot, r_ddot, v_max, a_lo, a_hi, j_lo, j_hi) into s. */
+/* _nominal(r, r_dot, r_ddot, v_max, a_lo, a_hi, j_lo, j_hi, x_end) into s. */
 int
 nominal(Jerk *f, double r, double r_dot, double r_ddot, double v_max, double a_lo,
-        double a_hi, double j_lo, double j_hi, double *s)
+        double a_hi, double j_lo, double j_hi, double x_end, double *s)
 {
     double jerk = ruckig_jerk(f, j_lo, j_hi);
     double min_acc = a_lo - r_ddot, max_acc = a_hi - r_ddot;
@@ -116,8 +116,8 @@ nominal(Jerk *f, double r, double r_dot, double r_ddot, double v_max, double a_l
     }
     double y = f->x - r, y_dot = f->x_dot - r_dot, y_ddot = f->x_ddot - r_ddot;
     double room = 1e-9 * (v_max + 1e-9);
-    if (r_dot <= room && min_acc <= y_ddot && y_ddot <= max_acc) {
-        /* A reference at rest that the hardest stop passes: no profile. */
+    if (r >= x_end && r_dot <= room && min_acc <= y_ddot && y_ddot <= max_acc) {
+        /* At rest at the end, which the hardest stop passes: no profile. */
         double over;
         if (stop_distance(y_dot, y_ddot, jerk, jerk, -min_acc, &over) < 0)
             return -1;

@@ -182,9 +182,9 @@ step_core(Jerk *f, const Limits *L, double r, double r_dot, double r_ddot, int b
         const Const *c = &L->end;
         double i_alo = py_max(a_lo, c->acc_min), i_ahi = py_min(a_hi, c->acc_max);
         double i_jlo = py_max(pj_lo, c->jerk_min), i_jhi = py_min(pj_hi, c->jerk_max);
-        got = nominal(f, r, r_dot, r_ddot, v_max, i_alo, i_ahi, i_jlo, i_jhi, st);
+        got = nominal(f, r, r_dot, r_ddot, v_max, i_alo, i_ahi, i_jlo, i_jhi, x_end, st);
         if (got == 0)
-            got = nominal(f, r, r_dot, r_ddot, v_max, a_lo, a_hi, pj_lo, pj_hi, st);
+            got = nominal(f, r, r_dot, r_ddot, v_max, a_lo, a_hi, pj_lo, pj_hi, x_end, st);
         if (got < 0)
             return -1;
         if (r < x_end && got == 1) { /* not _stops_in(nominal, c) */
@@ -194,7 +194,7 @@ step_core(Jerk *f, const Limits *L, double r, double r_dot, double r_ddot, int b
                 return -1;
             if (!stops) {
                 double st2[3];
-                int g2 = nominal(f, x_end, 0.0, 0.0, v_max, i_alo, i_ahi, i_jlo, i_jhi,
+                int g2 = nominal(f, x_end, 0.0, 0.0, v_max, i_alo, i_ahi, i_jlo, i_jhi, x_end,
                                  st2);
                 if (g2 < 0)
                     return -1;
@@ -206,7 +206,7 @@ step_core(Jerk *f, const Limits *L, double r, double r_dot, double r_ddot, int b
     else if (outrun)
         got = nominal_velocity(f, r_dot, r_ddot, a_lo, a_hi, pj_lo, pj_hi, st);
     else
-        got = nominal(f, r, r_dot, r_ddot, v_ceiling, a_lo, a_hi, pj_lo, pj_hi, st);
+        got = nominal(f, r, r_dot, r_ddot, v_ceiling, a_lo, a_hi, pj_lo, pj_hi, x_end, st);
     if (got < 0)
         return -1;
     double j_nom;
