@@ -196,3 +196,52 @@ def test_nan_reference_raises_and_keeps_the_state():
     with pytest.raises(ValueError, match="finite"):
         f.step(math.nan, 0.0, 0.0, limits)
     assert (f.x, f.x_dot, f.x_ddot) == (0.1, 0.2, 0.0)
+
+
+# A state of panda_franka's closed loop (issue 22) braking into the end along
+# a path whose bounds ahead brake harder than this period's: [path units].
+_AT_END = {
+    "v_max": 1.126096925685763,
+    "a_lo": -0.9726893912967802,
+    "a_hi": 4.158311974985645,
+    "jerk": 457.5422478676205,
+    "x_dot": 1.0708327886639,
+    "x_ddot": 3.473261236266726,
+}
+
+
+def _nominal_at_end(behind, x_end):
+    """The reference's ``_nominal`` toward a reference at rest ``behind`` ahead,
+    and how many times it asked Ruckig."""
+    from trajscale.jerkfilter import PyJerkFilter
+
+    s = _AT_END
+    f = PyJerkFilter(1e-3, 1.0 - behind, s["x_dot"], s["x_ddot"])
+    asked = []
+    ruckig = f._ruckig
+    f._ruckig = lambda inp: asked.append(1) or ruckig(inp)
+    got = f._nominal(
+        1.0, 0.0, 0.0, s["v_max"], s["a_lo"], s["a_hi"], -s["jerk"], s["jerk"], x_end
+    )
+    return got, len(asked), f
+
+
+def test_a_stop_that_passes_the_end_does_not_ask_ruckig():
+    # 0.588 behind the end, the hardest stop within this period's bounds
+    # needs ~0.61: Ruckig's answer would pass the end. It is not asked.
+    got, asked, _ = _nominal_at_end(0.588190093534632, 1.0)
+    assert got is None and asked == 0
+    # Asked (the end unknown), it fails as well: the state the skip spares.
+    got, asked, f = _nominal_at_end(0.588190093534632, math.inf)
+    assert got is None and asked == 1
+    # With room to come back, its only profile passes the end and creeps back.
+    inp = f._inp
+    inp.min_velocity = [-1e-6]
+    f._otg.update(inp, f._out)
+    trajectory = f._out.trajectory
+    assert trajectory.position_extrema[0].max > 1e-3
+    assert trajectory.duration > 1e3  # [s]
+    # Where the stop fits, Ruckig is asked and its state used.
+    got, asked, _ = _nominal_at_end(0.65, 1.0)
+    assert got is not None and asked == 1
+    assert 1.0 - 0.65 < got[0] < 1.0
