@@ -242,12 +242,14 @@ def short_paper_runs() -> list:
     ]
 
 
+@pytest.mark.slow
 def test_small_replay_in_the_browser(browser, tmp_path):
     runs = short_paper_runs()
     page = write_replay(runs, tmp_path / "short.html", title="short paper case")
     check_replay(browser, page, runs, "short_paper")
 
 
+@pytest.mark.slow  # and left to .ci/run by its own marker
 @pytest.mark.browser_catalogue
 @pytest.mark.parametrize("name", CONFIGS)
 def test_catalogue_replay_in_the_browser(browser, name, tmp_path):

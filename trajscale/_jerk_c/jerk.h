@@ -114,6 +114,8 @@ int const_viable(const Const *c, double x, double v, double *lo_out, double *hi_
 int lim_viable(const Limits *L, double x, double v, double *lo_out, double *hi_out);
 int lim_top(const Limits *L, double x, double *out);
 int lim_local(const Limits *L, double x, Local *out);
+/* jerklimits.stop_distance(v, a, jd, ju, floor) into out: 0, -1 an error. */
+int stop_distance(double v, double a, double jd, double ju, double floor_, double *out);
 /* The module function stop_distance(v, a, jd, ju, floor). */
 PyObject *limits_stop_distance(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
 extern PyTypeObject LimitsType;
@@ -157,7 +159,7 @@ int shield(Jerk *f, double j_nom, double j_lo, double j_hi, const Local *there,
 int nominal_velocity(Jerk *f, double v_target, double a_target, double a_lo, double a_hi,
                      double j_lo, double j_hi, double *s);
 int nominal(Jerk *f, double r, double r_dot, double r_ddot, double v_max, double a_lo,
-            double a_hi, double j_lo, double j_hi, double *s);
+            double a_hi, double j_lo, double j_hi, double x_end, double *s);
 
 /* viable.c: one layer of the viable-set programme (ViableSet._layer). */
 PyObject *viable_layer(PyObject *mod, PyObject *const *args, Py_ssize_t nargs);
