@@ -11,8 +11,10 @@ it meets, Ctrl-C (in Python and as SIGINT to the command) and the rerun.
 
 from __future__ import annotations
 
+import gc
 import json
 import math
+import multiprocessing
 import os
 import signal
 import subprocess
@@ -636,6 +638,42 @@ def test_worker_processes_give_the_serial_table_without_building(
     assert on_pool.builds == serial_panda.builds == 1 and on_pool.processes == 2
     assert "2 worker processes on this machine (fork)" in said
     assert_same_table(sweep(TINY, workers=2).table, serial_tiny.table)
+
+
+def test_a_forked_worker_leaves_this_process_objects_to_it_and_keeps_its_memory(
+    monkeypatch,
+):
+    # Unit. A forked worker's collector does not pass over this process's
+    # objects (frozen in it: its collections would copy every page they sit
+    # on), this process's are collected again after the fork, and the
+    # worker sets its malloc to keep what it frees (glibc, this machine).
+    seen = {}
+
+    def keep():
+        seen["kept"] = pool.keep_freed_memory.__wrapped__()
+        return seen["kept"]
+
+    keep.__wrapped__ = pool.keep_freed_memory
+    monkeypatch.setattr(pool, "keep_freed_memory", keep)
+    monkeypatch.setattr(
+        cases,
+        "run_installed",
+        lambda sweep_id, assignments: {
+            "frozen": gc.get_freeze_count(),
+            "kept": seen.get("kept"),
+        },
+    )
+    here = gc.get_freeze_count()
+    w = pool._Worker(multiprocessing.get_context("fork"), "unit", {}, None)
+    try:
+        assert gc.get_freeze_count() == here  # unfrozen here once forked
+        w.conn.send((0, {}))
+        index, result = w.conn.recv()
+    finally:
+        w.stop()
+    assert index == 0 and result["kept"] is True
+    assert result["frozen"] > here + 1000  # every object this process had
+    assert w.process.exitcode == 0
 
 
 def test_spawned_worker_processes_give_the_serial_table(serial_tiny, monkeypatch):

@@ -17,6 +17,15 @@ to another worker up to :data:`ALLOWED_FAILURES` times (Dask's
 ``allowed-failures``), then written as a ``failed`` row; the run it held
 next goes back to the queue. Each death is reported.
 
+A worker runs as fast as this process would (issue 22, profiled in the
+worker): this process's objects are moved out of the garbage collector's
+reach before each fork (:func:`gc.freeze`), so a worker's collections do not
+write to, and copy, every page it shares with this process; and a worker
+keeps the memory its runs free instead of giving it back to the system and
+faulting it in again in the next run (:func:`keep_freed_memory`). Without
+them a run in a worker took about 2200 page faults (8 ms of system time)
+against 580 serially.
+
 Measured against a two-process ``LocalCluster`` on two cores (issue 22,
 ``benchmarks/bench_sweep.py``): see that benchmark's output.
 """
@@ -25,6 +34,8 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import ctypes
+import gc
 import multiprocessing
 import os
 import signal
@@ -35,7 +46,14 @@ from multiprocessing.connection import wait
 from . import cases
 from .cases import RunOptions, check_here
 
-__all__ = ["ALLOWED_FAILURES", "RUNS_PER_WORKER", "Pool", "start_method"]
+__all__ = [
+    "ALLOWED_FAILURES",
+    "KEEP_BYTES",
+    "RUNS_PER_WORKER",
+    "Pool",
+    "keep_freed_memory",
+    "start_method",
+]
 
 #: Runs a worker holds at once: the one it runs and the next, so it never
 #: waits for this process between two runs.
@@ -45,6 +63,35 @@ RUNS_PER_WORKER = 2
 ALLOWED_FAILURES = 3
 #: How long a worker has to leave when asked [s].
 JOIN_SECONDS = 5.0
+#: A worker's ``malloc`` serves blocks up to this size from its heap, and
+#: keeps up to this much freed at the heap's top [bytes] (glibc's
+#: ``M_MMAP_THRESHOLD``, its largest automatic value, and ``M_TRIM_THRESHOLD``).
+KEEP_BYTES = 32 * 1024 * 1024
+
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's <malloc.h>
+
+
+def keep_freed_memory() -> bool:
+    """Make this process's ``malloc`` keep the memory it frees (glibc only).
+
+    By default glibc gives large freed blocks back to the system and each
+    next run of a sweep faults them in again, zeroed page by page (about
+    1500 page faults a panda_payload run in a worker). Called in a worker
+    only: it keeps its peak heap, up to :data:`KEEP_BYTES` more at the top.
+
+    Returns:
+        Whether it was set (``False`` without glibc's ``mallopt``).
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False
+    return all(
+        mallopt(option, KEEP_BYTES) == 1
+        for option in (_M_MMAP_THRESHOLD, _M_TRIM_THRESHOLD)
+    )
 
 
 def start_method() -> str:
@@ -64,6 +111,7 @@ def start_method() -> str:
 def _serve(conn, sweep_id: str, base, options: RunOptions) -> None:
     """A worker: run what comes, send each run's result back, in order."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is this process's
+    keep_freed_memory()
     cases.install(sweep_id, base, options)
     while True:
         try:
@@ -87,7 +135,16 @@ class _Worker:
             name="trajscale-sweep-worker",
             daemon=True,
         )
-        self.process.start()
+        # The objects this process has are the worker's too: out of its
+        # collector's reach, whose passes would copy every page they sit on.
+        frozen = context.get_start_method() == "fork"
+        if frozen:
+            gc.freeze()
+        try:
+            self.process.start()
+        finally:
+            if frozen:
+                gc.unfreeze()
         child.close()
         self.held: collections.deque[int] = collections.deque()
 
