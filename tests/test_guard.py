@@ -8,6 +8,7 @@ the limits before saturation, and a stop at rest exactly at ``x_final``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -89,6 +90,20 @@ def test_prepass_is_cached_and_quick(panda):
     assert VelocityGuard.cached(sc.robot, sc.path, grid=1000) is g1
     assert VelocityGuard.cached(sc.robot, sc.path, grid=500) is not g1
     assert time.perf_counter() - t0 < 10.0  # generous: timing is a benchmark's job
+
+
+def test_a_copy_of_the_robot_with_its_limits_shares_its_guard(panda):
+    # Unit. Each run's plan is a new copy of the robot (its limits less the
+    # margins): a sweep's runs with the same limits build one guard, not one
+    # a run; other limits, another guard.
+    sc, _ = panda
+    g1 = VelocityGuard.cached(sc.robot, sc.path, grid=500)
+    same = dataclasses.replace(sc.robot)
+    assert same is not sc.robot and VelocityGuard.cached(same, sc.path, grid=500) is g1
+    slower = dataclasses.replace(sc.robot, velocity_limit=0.9 * sc.robot.velocity_limit)
+    g2 = VelocityGuard.cached(slower, sc.path, grid=500)
+    assert g2 is not g1
+    assert np.all(g2.profile()[1] <= g1.profile()[1] + 1e-12)
 
 
 def test_a_path_gravity_forbids_is_reported():

@@ -162,8 +162,8 @@ class VelocityGuard:
     def cached(cls, robot: Robot, path: Path, **options) -> VelocityGuard:
         """A guard for ``(robot, path, options)``, computed once and reused."""
         per_path = _CACHE.setdefault(path, {})
-        key = (
-            id(robot),
+        key = (  # the model, not the robot: a run's plan is a copy with margins
+            id(robot.model),
             robot.torque_limit.tobytes(),
             robot.velocity_limit.tobytes(),
             robot.acceleration_limit.tobytes(),
@@ -171,10 +171,10 @@ class VelocityGuard:
             robot.damping.tobytes(),
             tuple(sorted(options.items())),
         )
-        guard = per_path.get(key)
-        if guard is None:
-            guard = per_path[key] = cls(robot, path, **options)
-        return guard
+        found = per_path.get(key)
+        if found is None:  # the model kept with it: its id is not reused
+            found = per_path[key] = (cls(robot, path, **options), robot.model)
+        return found[0]
 
     def __call__(self, x: float) -> float:
         """``xdot_c(x)`` [path units/s]; 0 at and beyond the path end."""
