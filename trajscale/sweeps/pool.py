@@ -17,14 +17,17 @@ to another worker up to :data:`ALLOWED_FAILURES` times (Dask's
 ``allowed-failures``), then written as a ``failed`` row; the run it held
 next goes back to the queue. Each death is reported.
 
-A worker runs as fast as this process would (issue 22, profiled in the
+A worker's memory is kept from churning (issue 22, profiled in the
 worker): this process's objects are moved out of the garbage collector's
 reach before each fork (:func:`gc.freeze`), so a worker's collections do not
-write to, and copy, every page it shares with this process; and a worker
+pass over, and copy, every page it shares with this process; and a worker
 keeps the memory its runs free instead of giving it back to the system and
-faulting it in again in the next run (:func:`keep_freed_memory`). Without
-them a run in a worker took about 2200 page faults (8 ms of system time)
-against 580 serially.
+faulting it in again in its next run (:func:`keep_freed_memory`). Measured
+while every panda_payload run built its velocity guard anew (before
+``VelocityGuard.cached`` was keyed on the model): 2200 page faults a run on
+a worker (8 ms of system time) against 580 serially, 11 with both (after
+a worker's first run: 3000, the pages it shares and writes first). Runs
+that build nothing: 17 a run serially, 26 to 31 on a worker either way.
 
 Measured against a two-process ``LocalCluster`` on two cores (issue 22,
 ``benchmarks/bench_sweep.py``): see that benchmark's output.
@@ -75,9 +78,10 @@ def keep_freed_memory() -> bool:
     """Make this process's ``malloc`` keep the memory it frees (glibc only).
 
     By default glibc gives large freed blocks back to the system and each
-    next run of a sweep faults them in again, zeroed page by page (about
-    1500 page faults a panda_payload run in a worker). Called in a worker
-    only: it keeps its peak heap, up to :data:`KEEP_BYTES` more at the top.
+    next run of a sweep faults them in again, zeroed page by page (1500
+    page faults a run in a worker, when each run built a velocity guard).
+    Called in a worker only: it keeps its peak heap, up to
+    :data:`KEEP_BYTES` more at the top.
 
     Returns:
         Whether it was set (``False`` without glibc's ``mallopt``).
