@@ -100,25 +100,34 @@ PLAIN = "two plain serial processes side by side, half the runs each"
 HALF = """
 import sys
 from trajscale.sweeps import sweep
-sweep("panda_payload", workers=1, limit=int(sys.argv[1]))
+r = sweep("panda_payload", workers=1, limit=int(sys.argv[1]))
+print(r.cpu_time / r.ran)
 """
 
 
-def side_by_side(runs: int) -> float:
-    """Two serial sweeps of half the runs, new processes started together [s].
+def side_by_side(runs: int) -> tuple[float, float]:
+    """Two serial sweeps of half the runs, new processes started together.
 
     What this machine gives two processes that share nothing: the ceiling
     of any two workers here (imports and the build included, as a sweep's).
+
+    Returns:
+        The wall time of both [s] and the mean CPU time of a run in them [s].
     """
     env = {**os.environ, "PYTHONPATH": os.getcwd()}
     start = time.perf_counter()
     procs = [
-        subprocess.Popen([sys.executable, "-c", HALF, str(runs // 2)], env=env)
+        subprocess.Popen(
+            [sys.executable, "-c", HALF, str(runs // 2)],
+            env=env,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
         for _ in range(2)
     ]
-    for p in procs:
-        assert p.wait() == 0
-    return time.perf_counter() - start
+    cpu = [float(p.communicate()[0].split()[-1]) for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    return time.perf_counter() - start, sum(cpu) / len(cpu)
 
 
 def speed(runs: int, repeats: int) -> None:
@@ -128,6 +137,7 @@ def speed(runs: int, repeats: int) -> None:
     figures: dict[str, list[dict]] = {label: [] for label, _ in BACKENDS}
     tables = {}
     ceiling: list[float] = []
+    plain_cpu: list[float] = []
     for repeat in range(repeats):  # interleaved: the same load for each
         for label, where in BACKENDS:
             clock = Clock()
@@ -160,8 +170,9 @@ def speed(runs: int, repeats: int) -> None:
                 flush=True,
             )
             if where == {"workers": 2}:  # next to the pool: the same load
-                side = side_by_side(len(t))
+                side, side_cpu = side_by_side(len(t))
                 ceiling.append(side)
+                plain_cpu.append(side_cpu)
                 print(f"repeat {repeat + 1}, {PLAIN}: {side:.1f} s", flush=True)
     reference = tables[BACKENDS[0][0]].drop(columns=list(TIMING_COLUMNS))
     for t in tables.values():
@@ -218,7 +229,12 @@ def speed(runs: int, repeats: int) -> None:
         + " / ".join(f"{c:.1f}" for c in ceiling)
         + " s, a speed-up of "
         + " / ".join(f"{x:.2f}" for x in speedups)
-        + " over the serial sweep (this machine's ceiling for two workers)"
+        + " over the serial sweep (this machine's ceiling for two workers); "
+        + "mean CPU time of a run in them "
+        + " / ".join(
+            f"{c:.3f} s ({c / s['cpu']:.2f} x serial)"
+            for c, s in zip(plain_cpu, serial, strict=True)
+        )
     )
 
 
