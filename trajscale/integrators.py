@@ -72,28 +72,6 @@ _plant = kernel("_plant")
 IMPLEMENTATION = "Python" if _plant is None else "C"
 
 
-#: Integrators of :class:`Plant` (``simulation.integrator``), and what they do.
-INTEGRATORS = {
-    "adaptive": "error-controlled per period (exact for constant inertia, "
-    "Dormand-Prince 5(4) otherwise), RK4 at max_step where the velocity "
-    "saturation can act",
-    "rk4": "classical Runge-Kutta at a fixed step of at most max_step",
-}
-
-
-#: Error estimate [m or rad, m/s or rad/s] an adaptive step must be below.
-_TOLERANCE = 1e-11
-
-_plant = kernel("_plant")
-
-#: Which code runs the periods of a :class:`Plant`: ``"C"`` (the compiled
-#: kernel ``trajscale._plant``, the same arithmetic around the same
-#: ``pinocchio.aba`` calls) or ``"Python"``
-#: (the reference below, used where the extension is not built or
-#: ``TRAJSCALE_PURE_PYTHON`` is set, as for the filter).
-IMPLEMENTATION = "Python" if _plant is None else "C"
-
-
 def _rk4(
     model,
     data,
