@@ -560,6 +560,31 @@ def scale_trajectory(
     )
 
 
+def scaler_options(cfg, scenario, *, use_filter: bool = True) -> dict[str, Any]:
+    """The :class:`~trajscale.OnlineScaler` keywords of a built config.
+
+    What ``trajscale run`` simulates and a robot client runs: the gains, the
+    control period [s], the filter (on where asked and the config enables
+    it), the guard, the third order's options, the margins and the inertia
+    weighting.
+
+    Args:
+        cfg: The :class:`~trajscale.config.Config`.
+        scenario: What ``cfg.build()`` returned (robot, path, time-law, gains).
+        use_filter: Scale the time-law; ``False`` runs the unscaled reference.
+    """
+    return {
+        "kp": scenario.kp,
+        "kv": scenario.kv,
+        "period": cfg.controller.period,
+        "use_filter": use_filter and cfg.filter.enabled,
+        "guard": cfg.filter.guard_option,
+        "third_order": dict(cfg.filter.third_order),
+        "margin": dict(cfg.filter.margin) or None,
+        "inertia_weighted": scenario.inertia_weighted,
+    }
+
+
 def run_config(
     cfg,
     scenario,
@@ -584,21 +609,14 @@ def run_config(
         scenario.robot,
         scenario.path,
         scenario.time_law,
-        kp=scenario.kp,
-        kv=scenario.kv,
-        period=cfg.controller.period,
+        **scaler_options(cfg, scenario, use_filter=use_filter),
         duration=sim.duration if duration is None else duration,
         max_step=sim.max_step,
         noise=sim.noise if noise else None,
-        use_filter=use_filter and cfg.filter.enabled,
-        guard=cfg.filter.guard_option,
-        third_order=dict(cfg.filter.third_order),
         # The MuJoCo plant has none (the config refuses it set true).
         velocity_saturation=sim.velocity_saturation and sim.engine == "builtin",
         mismatch=sim.plant,
-        margin=dict(cfg.filter.margin) or None,
         progress=progress,
         integrator=sim.integrator,
-        inertia_weighted=scenario.inertia_weighted,
         engine=sim.engine,
     )

@@ -35,7 +35,7 @@ import pinocchio as pin
 
 from ..command import ScalerStatus
 from ..online import OnlineScaler
-from ..scaling import ScalingResult, compute_metrics
+from ..scaling import ScalingResult, compute_metrics, scaler_options
 from .base import RobotClient, RobotClientError
 
 __all__ = ["RobotRun", "run_on_robot"]
@@ -153,20 +153,13 @@ class _Recorder:
         return self.vectors[self.VECTORS.index(name), : self.k]
 
 
-def _scaler(cfg, scenario, period: float, use_filter: bool, **options) -> OnlineScaler:
+def _scaler(cfg, scenario, use_filter: bool, **options) -> OnlineScaler:
     """The scaler ``trajscale run`` simulates for ``cfg`` (no plant)."""
     return OnlineScaler(
         scenario.robot,
         scenario.path,
         scenario.time_law,
-        scenario.kp,
-        scenario.kv,
-        period,
-        use_filter=use_filter,
-        guard=cfg.filter.guard_option,
-        third_order=dict(cfg.filter.third_order),
-        margin=dict(cfg.filter.margin) or None,
-        inertia_weighted=scenario.inertia_weighted,
+        **scaler_options(cfg, scenario, use_filter=use_filter),
         **options,
     )
 
@@ -238,8 +231,8 @@ def run_on_robot(
     # The approach's scaler refuses any start beyond ON_START (the path's
     # scaler would take one within its start tolerance, with a torque step
     # of its feedback): it approaches from there.
-    approach = _scaler(cfg, scenario, T, True, start_tolerance=ON_START)
-    follow = _scaler(cfg, scenario, T, use_filter)
+    approach = _scaler(cfg, scenario, True, start_tolerance=ON_START)
+    follow = _scaler(cfg, scenario, use_filter)
     rec = _Recorder(int((approach_timeout + duration) / T) + 10, robot.n)
     model, data = robot.model, robot.new_data()
     gravity = pin.computeGeneralizedGravity
